@@ -1,0 +1,14 @@
+# python export.py model=<name> ckpt_path=/path/to/last.ckpt [output_path=...]
+defaults:
+  - _self_
+  - paths: default
+  - hydra: default
+  - model: lgprnet
+
+task_name: export
+ckpt_path: ???
+# default: next to the checkpoint, same name with .onnx
+output_path: null
+opset: 17
+# max |onnxruntime - torch| accepted on random inputs (SPEC section 5: 1e-4)
+atol: 1.0e-4

@@ -1,0 +1,1 @@
+"""torch nn.Modules, LightningModules and ONNX export (SPEC section 5)."""

@@ -1,0 +1,1 @@
+"""Synthetic worlds that write the real on-disk formats (SPEC section 4)."""

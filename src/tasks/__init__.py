@@ -1,0 +1,1 @@
+"""What the top-level entry points run; kept importable so tests can call them with composed configs."""

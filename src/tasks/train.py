@@ -1,0 +1,82 @@
+"""`python train.py model=<name>`: the data step, then Lightning training (SPEC section 5).
+
+1. Data step: make sure the GROUNDED dataset at ``data.root`` exists (generating the synthetic
+   default there when it has no runs.csv and ``data.generate_if_missing``), then pack every run's
+   per-frame files into memory-mapped arrays under ``data.packed_dir`` (resumable, atomic).
+2. Training: instantiate ``data`` (a LightningDataModule), ``model`` (a LightningModule), loggers,
+   callbacks and the Trainer from their config groups, fit (resuming from ``ckpt_path``), and
+   optionally test. A model config without ``_target_`` has no network yet: the task stops
+   after the data step and says so.
+
+Returns the value of ``monitor`` (for Hydra sweepers) or None.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+from rich.console import Console
+
+from src.utils.instantiate import instantiate_group
+
+console = Console()
+
+
+def grounded_data_step(cfg: DictConfig) -> dict:
+    """Generate the synthetic GROUNDED default if needed and pack all runs. Returns a summary."""
+    from src.data.grounded.packer import pack_run
+    from src.data.grounded.reader import GroundedDataset
+
+    root = Path(cfg.data.root)
+    if not (root / "runs.csv").exists():
+        if not cfg.data.get("generate_if_missing", False):
+            raise FileNotFoundError(
+                f"{root}/runs.csv: no GROUNDED dataset at data.root; point data.root at the folder holding runs.csv"
+            )
+        console.print(f"[bold]data[/bold]: no dataset at {root}; generating the synthetic default")
+        hydra.utils.instantiate(cfg.synthetic, root=str(root), _convert_="all")
+    dataset = GroundedDataset(root)
+    packed_root = Path(cfg.data.packed_dir) / root.resolve().name
+    kinds = tuple(cfg.data.get("kinds", ("gmr",)))
+    frames = 0
+    for info in dataset.runs:
+        packed = pack_run(dataset, info.run_id, packed_root / info.dirname, kinds=kinds)
+        frames += len(packed.poses)
+    summary = {"root": str(root), "runs": len(dataset.runs), "frames": frames, "packed": str(packed_root)}
+    console.print(f"[bold]data[/bold]: {summary['runs']} runs, {frames} LGPR frames packed in {packed_root}")
+    return summary
+
+
+def fit(cfg: DictConfig) -> float | None:
+    """Instantiate datamodule, model, loggers, callbacks, trainer; fit and optionally test."""
+    import lightning as L
+
+    L.seed_everything(cfg.seed, workers=True)
+    datamodule = hydra.utils.instantiate(cfg.data, _recursive_=False)
+    model = hydra.utils.instantiate(cfg.model, _recursive_=False)
+    trainer = hydra.utils.instantiate(
+        cfg.trainer, callbacks=instantiate_group(cfg.get("callbacks")), logger=instantiate_group(cfg.get("logger"))
+    )
+    if cfg.get("train", True):
+        trainer.fit(model=model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    if cfg.get("test", False):
+        best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else None
+        trainer.test(model=model, datamodule=datamodule, ckpt_path=best or None)
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    console.print(f"[bold]train[/bold]: done; metrics {metrics}")
+    value = metrics.get(cfg.get("monitor", ""))
+    return value
+
+
+def run(cfg: DictConfig) -> float | None:
+    if "root" in cfg.data and "_target_" not in cfg.data:
+        grounded_data_step(cfg)
+    if "_target_" not in cfg.model:
+        console.print(
+            f"[yellow]model '{cfg.model.get('name', '?')}' has no network in this version (LGPRNet lands with "
+            "issue #3); stopping after the data step.[/yellow]"
+        )
+        return None
+    return fit(cfg)
