@@ -18,8 +18,10 @@ same column order, and LGPR frames stored as 369x11 instead of 11x369.
     calibration/intrinsic/camera.yaml, calibration/intrinsic/velodyne.xml
 
 Extrinsic YAML files hold ``parent``, ``child``, ``translation: [x, y, z]`` (metres) and
-``rotation: [qx, qy, qz, qw]``. The camera intrinsic YAML follows the ROS camera_info layout
-(image_width, image_height, camera_matrix, distortion_model, distortion_coefficients).
+``rotation: [qx, qy, qz, qw]``: the child frame's pose in the parent frame, so T_parent_child
+maps child-frame points into the parent frame (see ``calibration.py``). The camera intrinsic YAML
+follows the ROS camera_info layout (image_width, image_height, camera_matrix, distortion_model,
+distortion_coefficients). Camera images are RGB arrays in memory (PNG on disk).
 
 Timestamps are seconds on the GPS clock after synchronisation (thesis 6.5.3).
 """
