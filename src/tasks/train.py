@@ -13,40 +13,14 @@ Returns the value of ``monitor`` (for Hydra sweepers) or None.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import hydra
 from omegaconf import DictConfig
 from rich.console import Console
 
+from src.tasks.data import pack_grounded
 from src.utils.instantiate import instantiate_group
 
 console = Console()
-
-
-def grounded_data_step(cfg: DictConfig) -> dict:
-    """Generate the synthetic GROUNDED default if needed and pack all runs. Returns a summary."""
-    from src.data.grounded.packer import pack_run
-    from src.data.grounded.reader import GroundedDataset
-
-    root = Path(cfg.data.root)
-    if not (root / "runs.csv").exists():
-        if not cfg.data.get("generate_if_missing", False):
-            raise FileNotFoundError(
-                f"{root}/runs.csv: no GROUNDED dataset at data.root; point data.root at the folder holding runs.csv"
-            )
-        console.print(f"[bold]data[/bold]: no dataset at {root}; generating the synthetic default")
-        hydra.utils.instantiate(cfg.synthetic, root=str(root), _convert_="all")
-    dataset = GroundedDataset(root)
-    packed_root = Path(cfg.data.packed_dir) / root.resolve().name
-    kinds = tuple(cfg.data.get("kinds", ("gmr",)))
-    frames = 0
-    for info in dataset.runs:
-        packed = pack_run(dataset, info.run_id, packed_root / info.dirname, kinds=kinds)
-        frames += len(packed.poses)
-    summary = {"root": str(root), "runs": len(dataset.runs), "frames": frames, "packed": str(packed_root)}
-    console.print(f"[bold]data[/bold]: {summary['runs']} runs, {frames} LGPR frames packed in {packed_root}")
-    return summary
 
 
 def fit(cfg: DictConfig) -> float | None:
@@ -72,7 +46,7 @@ def fit(cfg: DictConfig) -> float | None:
 
 def run(cfg: DictConfig) -> float | None:
     if "root" in cfg.data and "_target_" not in cfg.data:
-        grounded_data_step(cfg)
+        pack_grounded(cfg)
     if "_target_" not in cfg.model:
         console.print(
             f"[yellow]model '{cfg.model.get('name', '?')}' has no network in this version (LGPRNet lands with "
