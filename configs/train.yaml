@@ -1,10 +1,10 @@
 # python train.py model=<name> [data.root=...] [trainer=gpu] [experiment=...] [-m hparams_search=...]
 defaults:
-  - _self_
   - paths: default
   - hydra: default
   - data: grounded
   - world@synthetic: lgpr
+  - _self_
   - model: lgprnet
   - trainer: default
   - logger: csv
@@ -20,3 +20,9 @@ train: true
 test: false
 # metric the checkpoint callback and sweeps optimise
 monitor: val/loss
+
+# the synthetic default generated when data.root holds no runs.csv: the same dataset as
+# `python simulate.py world=lgpr` (world seed 0, default size), whatever the training seed
+size: default
+synthetic:
+  seed: 0

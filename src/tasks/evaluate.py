@@ -36,15 +36,28 @@ ESTIMATE_COLUMNS = ("timestamp", "x", "y", "yaw")
 console = Console()
 
 
-def load_estimates(cfg: DictConfig, run) -> tuple[np.ndarray, np.ndarray]:
-    """(timestamps, (N, 3) rows x, y, yaw) of the estimator named in the benchmark config."""
+def lgpr_fix_to_vehicle(fix: np.ndarray, lever: np.ndarray) -> np.ndarray:
+    """The LGPR unit's fix is the pose of the array; ground truth is the vehicle origin (rear
+    axle, thesis 6.5.1). Move the fix by the array's planar offset ``lever`` in the vehicle frame."""
+    c, s = np.cos(fix[:, 2]), np.sin(fix[:, 2])
+    out = fix.copy()
+    out[:, 0] -= c * lever[0] - s * lever[1]
+    out[:, 1] -= s * lever[0] + c * lever[1]
+    return out
+
+
+def load_estimates(cfg: DictConfig, run, lever: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(timestamps, (N, 3) rows x, y, yaw of the vehicle origin) of the configured estimator.
+
+    ``lever`` is the LGPR array's (x, y) in the vehicle frame (calibration vehicle_to_lgpr).
+    """
     estimator = cfg.benchmark.estimator
     if estimator == "lgpr_gps":
         index = run.lgpr_index()
         missing = [c for c in LGPR_GPS_COLUMNS if c not in index]
         if missing:
             raise ValueError(f"{run.dir}/lgpr/frames.csv: no columns {missing}; benchmark.estimator=lgpr_gps needs them")
-        return index["timestamp"], np.stack([index[c] for c in LGPR_GPS_COLUMNS], axis=1)
+        return index["timestamp"], lgpr_fix_to_vehicle(np.stack([index[c] for c in LGPR_GPS_COLUMNS], axis=1), lever)
     if estimator == "files":
         if not cfg.benchmark.get("estimates_dir"):
             raise ValueError("benchmark.estimates_dir: not set; estimator=files reads run_XXXX.csv files from it")
@@ -67,11 +80,12 @@ def run(cfg: DictConfig) -> dict:
     if not pairs:
         raise ValueError(f"{dataset.root}/runs.csv: no map/target pairs for {name}")
 
+    lever = dataset.calibration().extrinsic("vehicle_to_lgpr").translation[:2]
     per_run, by_weather = [], defaultdict(list)
     for pair in pairs:
         reader = dataset.run(pair.target.run_id)
         gt = reader.ground_truth()
-        est_t, est = load_estimates(cfg, reader)
+        est_t, est = load_estimates(cfg, reader, lever)
         matched = benchmarks.match_by_time(est_t, est, gt["timestamp"], np.stack([gt["x"], gt["y"], gt["yaw"]], axis=1))
         result = metric(matched.est, matched.gt)
         by_weather[pair.target.weather].append(result)
