@@ -3,6 +3,8 @@ defaults:
   - _self_
   - paths: default
   - hydra: default
+  # models that need data settings (e.g. svm's feature config) select their data group
+  - data: null
   - model: lgprnet
 
 task_name: export

@@ -67,6 +67,10 @@ def load_estimates(cfg: DictConfig, run, lever: np.ndarray) -> tuple[np.ndarray,
 
 
 def run(cfg: DictConfig) -> dict:
+    if cfg.benchmark.name == "road_segmentation":  # lidar benchmark (thesis Table 3.1), no GROUNDED data
+        from src.models.road_segmentation_benchmark import run_benchmark
+
+        return run_benchmark(cfg)
     dataset = ensure_grounded(cfg)
     name = cfg.benchmark.name
     if name == "localization_in_weather":

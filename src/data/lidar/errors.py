@@ -1,0 +1,5 @@
+"""The error raised for malformed lidar files (SPEC 8): it names the file and the expected form."""
+
+
+class LidarFormatError(ValueError):
+    """A lidar scan or label file that cannot be read as documented."""

@@ -1,0 +1,35 @@
+"""SemanticKITTI-style ``.label`` files: one uint32 per point, semantic class in the low 16 bits.
+
+Both the real SemanticKITTI scans and the synthetic lidar world use this format (the world writes
+SemanticKITTI class ids), so one reader and one road mapping serve both (see ``scan.road_labels``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from src.data.lidar.errors import LidarFormatError
+
+
+def read_label_file(path: str | Path, n_points: int) -> np.ndarray:
+    """Semantic classes (uint16) of a .label file that must hold exactly ``n_points`` entries."""
+    path = Path(path)
+    if not path.is_file():
+        raise LidarFormatError(f"{path}: label file not found")
+    size = path.stat().st_size
+    if size % 4:
+        raise LidarFormatError(f"{path}: {size} bytes is not a multiple of 4; expected uint32 labels")
+    if size // 4 != n_points:
+        raise LidarFormatError(f"{path}: {size // 4} labels for a scan of {n_points} points; expected one per point")
+    return (np.fromfile(path, dtype="<u4") & 0xFFFF).astype(np.uint16)
+
+
+def write_label_file(path: str | Path, semantic: np.ndarray) -> None:
+    """Write uint32 labels (instance id 0) atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    np.asarray(semantic, dtype="<u4").tofile(tmp)
+    os.replace(tmp, path)

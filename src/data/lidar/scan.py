@@ -1,0 +1,55 @@
+"""One lidar scan with per-point road labels, as every reader returns it (thesis 3.3.2, 3.4.2).
+
+Road is SemanticKITTI's {40 road, 44 parking, 60 lane-marking}; every other class is not road
+(sidewalk, terrain, vegetation, vehicles, ...), and 0 unlabelled / 1 outlier are unknown. The
+same mapping applies to the synthetic world, which writes SemanticKITTI class ids.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from src.data.lidar.errors import LidarFormatError
+
+ROAD_CLASSES = (40, 44, 60)
+UNKNOWN_CLASSES = (0, 1)
+
+
+def road_labels(semantic: np.ndarray) -> np.ndarray:
+    """SemanticKITTI classes -> int8 labels: 1 road, 0 not road, -1 unknown (unlabelled, outlier)."""
+    out = np.isin(semantic, ROAD_CLASSES).astype(np.int8)
+    out[np.isin(semantic, UNKNOWN_CLASSES)] = -1
+    return out
+
+
+@dataclass
+class Scan:
+    xyz: np.ndarray        # (N, 3) float32 sensor frame; zeros for non-returns
+    intensity: np.ndarray  # (N,) float32 in [0, 1]
+    ring: np.ndarray       # (N,) int16 laser id, 0 = top
+    returned: np.ndarray   # (N,) bool, False for non-returns
+    label: np.ndarray      # (N,) int8: 1 road, 0 not road, -1 unknown
+    source: str = ""
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+    @property
+    def scored(self) -> np.ndarray:
+        """Points that count in the metrics: returned and labelled (non-returns have no true surface point)."""
+        return self.returned & (self.label >= 0)
+
+
+def check_points(path: str | Path, xyz: np.ndarray, returned: np.ndarray | None = None) -> None:
+    """Raise LidarFormatError naming ``path`` for an empty scan or non-finite coordinates."""
+    if len(xyz) == 0 or (returned is not None and not returned.any()):
+        raise LidarFormatError(f"{path}: empty scan (no returned points); expected at least one point")
+    bad = ~np.isfinite(xyz).all(axis=1)
+    if bad.any():
+        raise LidarFormatError(
+            f"{path}: {int(bad.sum())} points with NaN or infinite x/y/z (first at index {int(np.argmax(bad))}); "
+            "expected finite coordinates (non-returns are flagged, not NaN)"
+        )

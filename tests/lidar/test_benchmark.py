@@ -1,0 +1,46 @@
+"""`evaluate.py benchmark=road_segmentation` end to end on the tiny world with tiny models: the JSON shape of
+issue 4, the Table 3.1 markdown and the bird's-eye figure (one synthetic test scan, two fine-tuning steps)."""
+
+import json
+
+import lightning as L
+from omegaconf import OmegaConf
+
+from src.data.lidar.datamodule import LidarDataModule
+from src.models.road_segmentation_benchmark import run_benchmark
+from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
+from tests.lidar.conftest import REAL
+
+
+def _ckpt(module, tiny_world, path):
+    dm = LidarDataModule(root=str(tiny_world), max_points=2000, limit_train=1, limit_val=1)
+    trainer = L.Trainer(max_epochs=1, limit_train_batches=1, limit_val_batches=1, logger=False,
+                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False)
+    trainer.fit(module, datamodule=dm)
+    trainer.save_checkpoint(path)
+    return str(path)
+
+
+def test_benchmark_writes_table_json_and_figure(tiny_world, real_dir, tmp_path):
+    ckpts = {
+        "svm": _ckpt(RoadSVMModule(), tiny_world, tmp_path / "svm.ckpt"),
+        "pointnet": _ckpt(RoadNetModule(arch="pointnet", net={"local_widths": [8], "global_widths": [16],
+                                                              "head_widths": [8]}), tiny_world, tmp_path / "pn.ckpt"),
+        "sparseconv": _ckpt(RoadNetModule(arch="sparseconv", net={"widths": [4, 8], "voxel_size": 0.6}),
+                            tiny_world, tmp_path / "sc.ckpt"),
+    }
+    cfg = OmegaConf.create({"benchmark": {
+        "models": ["svm", "sparseconv", "pointnet"], "data_root": str(tiny_world), "runs_dir": str(tmp_path / "runs"),
+        "checkpoints": ckpts, "semantickitti_dir": str(REAL), "finetune_scan": "000000", "test_scan": "000001",
+        "finetune": {"steps": {"pointnet": 2, "sparseconv": 1}, "lr": {"pointnet": 1e-3, "sparseconv": 1e-3},
+                     "max_points": {"pointnet": 2000, "sparseconv": 2000}},
+        "limit_test_scans": 1, "threads": 1, "figure_model": None, "output_dir": str(tmp_path / "results")}})
+    run_benchmark(cfg)
+    out = json.loads((tmp_path / "results" / "road_segmentation.json").read_text())
+    assert set(out) == {"synthetic", "semantickitti_zero_shot", "semantickitti_finetuned"}
+    for split in out.values():
+        assert set(split) == {"svm", "sparseconv", "pointnet"}
+        for m in split.values():
+            assert set(m) == {"precision", "recall", "f1", "accuracy", "runtime_s"} and 0 <= m["f1"] <= 1
+    assert "Table 3.1" in (tmp_path / "results" / "road_segmentation.md").read_text()
+    assert (tmp_path / "results" / "road_segmentation_bev.png").stat().st_size > 10_000
