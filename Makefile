@@ -17,14 +17,16 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# the embedded default: synthetic GROUNDED dataset (skipped when already complete)
+# the embedded default: synthetic GROUNDED dataset, generated and packed (both skipped when complete)
 data: $(STAMP)
 	$(PY) simulate.py world=lgpr
+	$(PY) train.py data_only=true
 
 train: data
 	$(PY) train.py model=lgprnet
 
-test: $(STAMP)
+# tests on the default dataset need it generated and packed first
+test: data
 	$(PY) -m pytest -q
 
 bench: $(STAMP)

@@ -10,6 +10,7 @@ defaults:
   - logger: csv
   - callbacks: default
   - experiment: null
+  - hparams_search: null
   - optional local: default
 
 task_name: train
@@ -17,6 +18,8 @@ seed: 42
 # resume from a Lightning checkpoint
 ckpt_path: null
 train: true
+# only the data step (generate the dataset if missing, pack every run), no training
+data_only: false
 test: false
 # metric the checkpoint callback and sweeps optimise
 monitor: val/loss

@@ -1,8 +1,31 @@
-# LGPRNet (thesis 5.6.2). The network itself lands with issue #3; until then train.py runs the
-# data step (generate + pack GROUNDED) and stops. Values below are the thesis's.
-name: lgprnet
-num_frames: 10        # N_F map frames per window (5.6.2)
-num_channels: 11      # N_C LGPR channels (5.4.1)
-num_depth_bins: 369   # N_D depth bins (5.4.1)
-window_length_m: 3.5  # window length, thesis optimum (Fig. 5-11)
-loss_weights: [0.5, 0.25, 0.25]  # main, aux1, aux2 (5.6.3)
+# @package _global_
+# LGPRNet (thesis 5.6.2, Fig. 5-7; src/models/lgprnet.py, src/models/lgprnet_module.py).
+# Selecting it also selects the LGPRNet window data (configs/data/lgpr_windows.yaml).
+defaults:
+  - /data/lgpr_windows@data
+
+model:
+  _target_: src.models.lgprnet_module.LGPRNetModule
+  name: lgprnet
+  geometry:
+    n_window: 9             # N_W map frames; N_F = N_W + 1 = 10 with the target (5.6.2)
+    length_m: 3.5           # window length, thesis optimum (Fig. 5-11)
+    array_width_m: 1.52     # LGPR array width: lateral label 0..1 = -50%..+50% overlap (5.6.2)
+    rot_range_rad: 0.05     # ours: rotation label 0..1 spans +-0.05 rad (the dataset's spread, 5.6.2)
+    input_scale: 0.03125    # ours: int8 GMR counts * 1/32
+  num_channels: 11          # N_C LGPR channels (5.4.1)
+  num_depth_bins: 369       # N_D depth bins (5.4.1)
+  width: 0.125              # ours: channel multiplier of the GoogLeNet widths; 1.0 = thesis size (experiment=lgprnet_full)
+  stem_width: 0.5           # ours: conv1/conv2 width multiplier; the stem compares the target with all 9 frames
+  conv1_stride: [1, 3]      # ours: conv1 stride (channels, depth bins)
+  pairing_shifts: [0]       # ours: target x frame products (Eq. 5.1 terms) fed to conv1 with the frames ([-1, 0, 1]: also at +-1 channel lateral shifts; [] = thesis input only)
+  aux_hidden: 64            # aux head fc width (GoogLeNet: 1024)
+  dropout: 0.1
+  aux_dropout: 0.1
+  loss_weights: [0.5, 0.25, 0.25]    # main, aux1, aux2 (5.6.3)
+  pose_weights: [0.1, 1.0, 10.0]     # longitudinal, lateral, rotation: Eq. 6.1
+  in_window_weight: 0.5     # ours: BCE weight of the in-window output
+  lr: 0.003
+  weight_decay: 0.0001
+  torch_threads: 1          # ours: one intra-op thread trains 3x faster on a shared 2-core CPU; null = torch default
+

@@ -45,8 +45,10 @@ def fit(cfg: DictConfig) -> float | None:
 
 
 def run(cfg: DictConfig) -> float | None:
-    if "root" in cfg.data and "_target_" not in cfg.data:
+    if cfg.get("data_only", False) or ("root" in cfg.data and "_target_" not in cfg.data):
         pack_grounded(cfg)
+    if cfg.get("data_only", False):
+        return None
     if "_target_" not in cfg.model:
         console.print(
             f"[yellow]model '{cfg.model.get('name', '?')}' has no network in this version (LGPRNet lands with "

@@ -1,0 +1,101 @@
+"""LGPRNet structure, outputs and one training step (thesis 5.6.2-5.6.3)."""
+
+import torch
+
+from src.models.lgprnet import N_LAYERS, LGPRNet
+from tests.lgprnet.conftest import tiny_module
+
+
+def test_structure_20_layers_rectangular_kernels():
+    net = LGPRNet(width=0.0625, aux_hidden=8)
+    assert len(net.layers) == N_LAYERS == 20
+    assert net.layers["conv1"].conv.kernel_size == (3, 11)
+    assert net.layers["conv3"].conv.kernel_size == (3, 7)
+    assert net.layers["pool1"].kernel_size == (2, 3)
+    assert sum(type(m).__name__ == "Inception" for m in net.layers.values()) == 9
+
+
+def test_output_shapes_and_ranges():
+    net = LGPRNet(width=0.0625, aux_hidden=8)
+    x = torch.randn(3, 10, 11, 369) * 3
+    net.train()
+    pose, logit, aux1, aux2 = net(x)
+    assert pose.shape == aux1.shape == aux2.shape == (3, 3) and logit.shape == (3,)
+    for p in (pose, aux1, aux2):
+        assert ((p >= 0) & (p <= 1)).all()
+    net.eval()
+    out = net(x)
+    assert len(out) == 2 and out[0].shape == (3, 3)
+
+
+def test_thesis_size_builds():
+    net = LGPRNet(width=1.0)
+    assert net.layers["inception5b"].branch1.conv.out_channels == 384
+    assert sum(p.numel() for p in net.parameters()) > 5_000_000
+
+
+def _batch(seed=0, b=8):
+    g = torch.Generator().manual_seed(seed)
+    return {"x": torch.randn(b, 10, 11, 369, generator=g), "y": torch.rand(b, 3, generator=g),
+            "inside": (torch.arange(b) % 4 != 0).float(), "scale": torch.tensor([[3.5, 1.52, 0.1]]).repeat(b, 1),
+            "weather": torch.zeros(b, dtype=torch.long)}
+
+
+def test_loss_weights_and_training_step_decreases_loss():
+    module = tiny_module()
+    batch = _batch()
+    module.train()
+    parts = module.losses(batch)
+    w = module.hparams.loss_weights
+    expected = w[0] * parts["main"] + w[1] * parts["aux1"] + w[2] * parts["aux2"] + 0.5 * parts["in_window"]
+    assert torch.isclose(parts["loss"], expected)
+    opt = torch.optim.Adam(module.parameters(), lr=3e-3)
+    first = None
+    for _ in range(8):
+        loss = module.losses(batch)["loss"]
+        first = loss.item() if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert module.losses(batch)["loss"].item() < first
+
+
+def test_pose_loss_ignores_missed_windows():
+    module = tiny_module()
+    batch = _batch()
+    pred = batch["y"].clone()
+    pred[batch["inside"] < 0.5] = 0.0  # wrong only where the target is not in the window
+    assert module.pose_loss(pred, batch).item() == 0.0
+
+
+def test_frame_pairing_products_known_answer():
+    from src.models.lgprnet import FramePairing
+
+    x = torch.zeros(1, 3, 4, 2)
+    x[0, 0] = 2.0                                  # map frame 0
+    x[0, 1, 1] = 1.0                               # map frame 1: only channel 1
+    x[0, 2] = torch.arange(4.0)[:, None]           # target: channel i holds i
+    out = FramePairing((0, 1))(x)
+    assert out.shape == (1, 3 + 2 * 2, 4, 2)
+    torch.testing.assert_close(out[0, :3], x[0])
+    torch.testing.assert_close(out[0, 3, :, 0], torch.tensor([0.0, 2, 4, 6]))   # frame 0 x target
+    torch.testing.assert_close(out[0, 6, :, 0], torch.tensor([0.0, 0, 0, 0]))   # frame 1 x target shifted by 1: 0 at ch 1
+    torch.testing.assert_close(out[0, 5, :, 0], torch.tensor([0.0, 0, 2, 4]))   # frame 0 x target shifted: ch i meets i-1
+    torch.testing.assert_close(out[0, 4, :, 0], torch.tensor([0.0, 1, 0, 0]))   # frame 1 x target
+
+
+def test_pairing_keeps_20_layers():
+    net = LGPRNet(width=0.0625, aux_hidden=8, pairing_shifts=(0,))
+    assert len(net.layers) == 20
+    assert net.layers["conv1"][1].conv.in_channels == 10 + 9
+
+
+def test_hparams_are_plain_for_weights_only_checkpoints():
+    from omegaconf import OmegaConf
+
+    from src.models.lgprnet_module import LGPRNetModule
+    from src.runtime.lgpr_windows_np import WindowGeometry
+
+    module = LGPRNetModule(geometry=OmegaConf.create(WindowGeometry().__dict__), width=0.0625, aux_hidden=8,
+                           pairing_shifts=OmegaConf.create([0]))
+    assert not any(OmegaConf.is_config(v) for v in module.hparams.values())
