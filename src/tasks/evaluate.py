@@ -22,7 +22,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table as RichTable
 
@@ -71,6 +71,10 @@ def run(cfg: DictConfig) -> dict:
         from src.models.road_segmentation_benchmark import run_benchmark
 
         return run_benchmark(cfg)
+    if cfg.benchmark.name == "maplite":  # closed-loop MapLite benchmark (thesis Table 3.2), no GROUNDED data
+        from src.sim.maplite.evaluate import run_benchmark as run_maplite
+
+        return run_maplite(OmegaConf.to_container(cfg.benchmark, resolve=True))
     dataset = ensure_grounded(cfg)
     name = cfg.benchmark.name
     if name == "localization_in_weather":

@@ -1,0 +1,31 @@
+"""Run the MapLite benchmark (thesis Table 3.2, Fig. 3-5, random destinations) without the
+evaluate.py dispatch: composes configs/evaluate.yaml with benchmark=maplite and calls
+src.sim.maplite.evaluate.run_benchmark. `python experiments/maplite_benchmark.py [overrides...]`
+e.g. `benchmark.random_km=2 benchmark.workers=1`.
+"""
+
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MAPLITE_ROOT", str(ROOT))
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+
+def main(overrides):
+    with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
+        cfg = compose(config_name="evaluate", overrides=["benchmark=maplite", *overrides])
+    from src.sim.maplite.evaluate import run_benchmark
+
+    bench = OmegaConf.to_container(cfg.benchmark, resolve=True)
+    report = run_benchmark(bench)
+    print(Path(bench["output"]).with_suffix(".md").read_text())
+    return report
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

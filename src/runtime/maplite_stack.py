@@ -1,0 +1,288 @@
+"""The MapLite navigation stack (thesis 3.3, Fig. 3-2; control of 3.4.1, 5.5).
+
+Per sensor message:
+- wheel speed, IMU yaw rate -> local EKF (5.4.3): the smooth odometry frame everything is driven in;
+- labelled lidar scan -> topometric registration (3.3.3) with the odometry increment since the last
+  scan -> vehicle pose in the SD map frame x_t -> map->odometry transform T = o_t (+) x_t^-1 ->
+  route planner (3.3.4, Algorithm 1) -> mission FSM -> variational planner (3.3.5) on the scan with
+  the route as reference -> a local path stored in the odometry frame;
+- control tick -> pure pursuit on the stored path (d = 8 m, 3.4.1), dynamic speed controller (3.4.1)
+  capped by the speed law (5.5.2), PID loops for the steering rate and acceleration (3.4.1).
+
+Ablations of 3.4.4 are switches: ``registration`` (off: the map stays where GPS put it at start and
+moves with odometry only), ``variational`` (off: pure pursuit follows the route itself),
+``smart_replanning`` (off: A* on every map update).
+
+Mission: the FSM's INTERSECTION sub-task caps the speed for left/right turns (``turn_speed``);
+stopped within ``goal_radius`` of the goal ends the mission (no replan around the block).
+``planning_latency`` delays a new path by the route planner's latency (the ablation of 3.4.4).
+
+Faults degrade, never raise: no route -> stop; registration diverged or scan without road ->
+coast on odometry (counted) and slow to ``degraded_speed``; wheel-speed dropout longer than
+``odom_timeout`` -> the EKF coasts and the car slows down; the vehicle's own cell off the segmented
+road -> slow down; any exception inside a step -> stop command, recorded in ``faults``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from src.data.maps.sd_map import SDMap
+from src.estimators.ekf import make_local_ekf
+from src.estimators.road_distance_map import RoadDistanceMap
+from src.estimators.se2 import between, compose, inverse, to_frame, transform_points
+from src.estimators.topometric_registration import (
+    RegistrationParams,
+    TopometricRegistration,
+)
+from src.runtime.mission import ARRIVED, STOPPED, WAIT_GOAL, MissionFSM
+from src.runtime.pid import PID
+from src.runtime.pure_pursuit import PurePursuit
+from src.runtime.route_planner import FastReplanner, RoadGraph
+from src.runtime.speed_control import DynamicSpeedController, SpeedLimits, speed_law
+from src.runtime.variational_planner import VariationalParams, VariationalPlanner
+
+
+@dataclass
+class StackParams:
+    wheelbase: float = 2.7             # Prius wheelbase (ours)
+    lookahead: float = 8.0             # 3.4.1 pure pursuit d = 8 m
+    max_steer: float = 0.55            # ours: Prius-like steering limit (rad)
+    alpha: float = 0.1                 # 5.5.2 alpha
+    recalculate_threshold: float = 8.0 # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
+    goal_tolerance: float = 30.0       # ours: goal farther than this from the graph is rejected
+    degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
+    turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
+    odom_timeout: float = 0.5          # ours: wheel-speed silence that counts as a dropout (s)
+    diverged_slow_after: int = 5       # ours: consecutive failed registrations before slowing
+    steer_pid: tuple = (8.0, 0.0, 0.1) # 3.4.1 steering PID gains -> steering rate (ours)
+    speed_pid: tuple = (1.5, 0.3, 0.0) # 3.4.1 speed PID gains -> acceleration (ours)
+    max_steer_rate: float = 0.8        # ours (rad/s)
+    max_accel: float = 1.5             # ours
+    max_brake: float = 4.0             # ours
+    registration: bool = True          # 3.4.4 ablation 1 off
+    variational: bool = True           # 3.4.4 ablation 2 off
+    smart_replanning: bool = True      # 3.4.4 ablation 4 off
+    variational_every: int = 1         # ours: run the variational planner on every n-th scan
+    planning_latency: float = 0.0      # s from scan to new path (3.3.4: 100 ms full A*, 1.5 ms fast_update)
+    wheel_speed_var: float = 0.05 ** 2 # ours: EKF measurement variances
+    yaw_rate_var: float = 0.01 ** 2    # ours
+    speed: SpeedLimits = field(default_factory=SpeedLimits)
+    reg: RegistrationParams = field(default_factory=RegistrationParams)
+    var: VariationalParams = field(default_factory=VariationalParams)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> StackParams:
+        d = dict(d or {})
+        sub = {"speed": SpeedLimits, "reg": RegistrationParams, "var": VariationalParams}
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"maplite stack config: unknown keys {sorted(unknown)}; expected some of {sorted(names)}")
+        kw = {}
+        for k, v in d.items():
+            if k in sub:
+                sub_names = {f.name for f in fields(sub[k])}
+                bad = set(v) - sub_names
+                if bad:
+                    raise ValueError(f"maplite stack config: {k}: unknown keys {sorted(bad)}; expected some of {sorted(sub_names)}")
+                v = {kk: tuple(tuple(x) if isinstance(x, list) else x for x in vv) if isinstance(vv, list) else vv
+                     for kk, vv in v.items()}
+                kw[k] = sub[k](**v)
+            else:
+                kw[k] = tuple(v) if isinstance(v, list) else v
+        return cls(**kw)
+
+
+class MapLiteStack:
+    def __init__(self, sd_map: SDMap, initial_pose_map, params: StackParams | None = None, t0: float = 0.0,
+                 distance_map: RoadDistanceMap | None = None, graph: RoadGraph | None = None, seed: int = 0):
+        self.p = params or StackParams()
+        self.map = sd_map
+        self.dmap = distance_map or RoadDistanceMap(sd_map, cell=0.5)
+        self.graph = graph or RoadGraph(sd_map)
+        self.ekf = make_local_ekf(t0=t0)
+        self.registration = TopometricRegistration(self.dmap, initial_pose_map, self.p.reg, seed=seed)
+        self.replanner = FastReplanner(self.graph, self.p.recalculate_threshold, self.p.goal_tolerance,
+                                       smart=self.p.smart_replanning)
+        self.mission = MissionFSM()
+        self.variational = VariationalPlanner(self.p.var)
+        self.pursuit = PurePursuit(self.p.wheelbase, self.p.lookahead, self.p.max_steer)
+        self.speed = DynamicSpeedController(self.p.speed, self.pursuit)
+        self.steer_pid = PID(*self.p.steer_pid, u_min=-self.p.max_steer_rate, u_max=self.p.max_steer_rate)
+        self.speed_pid = PID(*self.p.speed_pid, u_min=-self.p.max_brake, u_max=self.p.max_accel)
+        self.path_odom: np.ndarray | None = None     # what pure pursuit follows, odometry frame
+        self.route_odom: np.ndarray | None = None
+        self.last_scan_odom = self.ekf.pose
+        self.last_wheel_t = t0
+        self.t = t0
+        self.failed_registrations = 0
+        self.off_road = False
+        self._planned = False
+        self._pending: list = []
+        self.delta_cmd = 0.0
+        self.v_cmd = 0.0
+        self.status: dict = {}
+        self.faults: list[str] = []
+        self.counts = {"scans": 0, "registration_ok": 0, "registration_coast": 0, "variational_none": 0,
+                       "no_route": 0, "dropout_ticks": 0}
+
+    # ---- mission -------------------------------------------------------------------------
+    def set_goal(self, goal_map) -> bool:
+        """Accept a goal (map frame). Rejected (False, mission stays waiting) if off the road graph."""
+        proj = self.graph.project(np.asarray(goal_map, dtype=float))
+        if proj.distance > self.p.goal_tolerance:
+            self.status["goal"] = f"rejected: {proj.distance:.1f} m from the road graph"
+            return False
+        self.replanner.reset()
+        self.mission.set_goal(goal_map)
+        self.status["goal"] = "accepted"
+        return True
+
+    # ---- odometry --------------------------------------------------------------------------
+    def on_wheel_speed(self, t: float, v: float) -> None:
+        self.last_wheel_t = t          # a message arrived (gated or not): not a dropout
+        self.ekf.update_wheel_speed(t, v, self.p.wheel_speed_var)
+
+    def on_imu(self, t: float, yaw_rate: float) -> None:
+        self.ekf.update_imu(t, yaw_rate, self.p.yaw_rate_var)
+
+    @property
+    def odom_pose(self) -> np.ndarray:
+        return self.ekf.pose
+
+    def map_pose(self) -> np.ndarray:
+        """Vehicle pose in the SD map frame now: the last registered pose moved by odometry since."""
+        return compose(self.registration.pose, between(self.last_scan_odom, self.ekf.pose))
+
+    def map_to_odom(self) -> np.ndarray:
+        return compose(self.ekf.pose, inverse(self.map_pose()))
+
+    # ---- perception + planning (one labelled scan) ----------------------------------------
+    def on_scan(self, t: float, points, labels) -> None:
+        try:
+            self._on_scan(t, np.asarray(points, dtype=float).reshape(-1, 2), np.asarray(labels, dtype=bool).reshape(-1))
+        except Exception as exc:  # noqa: BLE001 - never out of the control loop: stop and record
+            self.faults.append(f"t={t:.2f} scan: {type(exc).__name__}: {exc}")
+            self.path_odom = None
+
+    def _on_scan(self, t, points, labels) -> None:
+        self.counts["scans"] += 1
+        if self.p.planning_latency > 0:
+            # the path computed now reaches the controller only after the planning latency
+            before = self.path_odom
+            self._plan_scan(t, points, labels)
+            self._pending.append((t + self.p.planning_latency, self.path_odom))
+            self.path_odom = before
+            return
+        self._plan_scan(t, points, labels)
+
+    def _plan_scan(self, t, points, labels) -> None:
+        self.ekf.predict_to(t)
+        odom = self.ekf.pose
+        delta = between(self.last_scan_odom, odom)
+        if self.p.registration:
+            res = self.registration.update(delta, points, labels)
+            ok = res.status in ("ok", "recovered")
+            self.status["registration"] = res.status
+        else:
+            self.registration.predict(delta)
+            ok = True
+            self.status["registration"] = "disabled"
+        self.last_scan_odom = odom
+        self.counts["registration_ok" if ok else "registration_coast"] += 1
+        self.failed_registrations = 0 if ok else self.failed_registrations + 1
+        pose_map = self.registration.pose
+        T = compose(odom, inverse(pose_map))
+        if self.mission.goal is None or self.mission.state in (WAIT_GOAL, ARRIVED):
+            self.path_odom = None
+            return
+        remaining = self.mission.remaining(self.replanner.route)
+        if remaining is not None and remaining < self.mission.goal_radius and abs(self.ekf.x[3]) < self.mission.stopped_speed:
+            self.mission.state = ARRIVED       # stopped at the goal: no replan around the block
+            self.path_odom = None
+            return
+        route_odom, status = self.replanner.step(self.mission.goal, pose_map, T)
+        self.status["route"] = status
+        if status in ("planned", "replanned"):
+            self.mission.new_route()
+        if route_odom is None:
+            self.counts["no_route"] += 1
+            self.mission.fail(status)
+            self.route_odom = self.path_odom = None
+            return
+        self.route_odom = route_odom
+        self.mission.update(self.replanner.route, pose_map, float(self.ekf.x[3]),
+                            {n for n, v in self.map.nodes.items() if v.kind == "intersection"})
+        self.off_road = bool(len(points)) and not self._own_cell_is_road(points, labels)
+        ref_vehicle = to_frame(odom, route_odom)
+        plan = None
+        if self.p.variational and self.path_odom is not None and self._planned and \
+                self.counts["scans"] % max(self.p.variational_every, 1):
+            return          # keep the last local plan (it lives in the odometry frame)
+        self._planned = False
+        if self.p.variational:
+            plan = self.variational.plan(points, labels, ref_vehicle)
+            if plan is None:
+                self.counts["variational_none"] += 1
+        if plan is not None:
+            # continue along the route beyond the local goal, shifted to start at it, so the
+            # lookahead never runs out and the path has no step where plan and route meet
+            j = int(np.argmin(np.linalg.norm(ref_vehicle - plan.goal, axis=1)))
+            tail = ref_vehicle[j + 1:] + (plan.goal - ref_vehicle[j])
+            local = np.vstack([plan.path, tail]) if len(tail) else plan.path
+            self.path_odom = transform_points(odom, local)
+            self._planned = True
+        else:
+            self.path_odom = route_odom
+
+    def _own_cell_is_road(self, points, labels, radius: float = 2.0) -> bool:
+        near = np.linalg.norm(points, axis=1) < radius + 3.0
+        if near.sum() < 5:
+            return True
+        return bool(labels[near].mean() > 0.3)
+
+    # ---- control tick ----------------------------------------------------------------------
+    def control(self, t: float, v_meas: float, steer_meas: float, dt: float) -> tuple[float, float]:
+        """(steering rate, acceleration) for the actuators. Stops on any fault."""
+        try:
+            return self._control(t, v_meas, steer_meas, dt)
+        except Exception as exc:  # noqa: BLE001 - never out of the control loop
+            self.faults.append(f"t={t:.2f} control: {type(exc).__name__}: {exc}")
+            return 0.0, -self.p.max_brake
+
+    def _control(self, t, v_meas, steer_meas, dt):
+        self.ekf.predict_to(t)
+        self.t = t
+        while self._pending and self._pending[0][0] <= t:
+            self.path_odom = self._pending.pop(0)[1]
+        state = self.mission.state
+        path = self.path_odom
+        if path is None or state in (WAIT_GOAL, ARRIVED, STOPPED) or len(path) < 2:
+            self.delta_cmd, self.v_cmd = self.delta_cmd, 0.0
+        else:
+            local = to_frame(self.ekf.pose, path)
+            delta = self.pursuit.command(local)
+            if delta is None:
+                self.v_cmd = 0.0
+            else:
+                self.delta_cmd = delta
+                remaining = self.mission.remaining(self.replanner.route)
+                v = self.speed.command(local, max(v_meas, 0.0), dt, s_stop=remaining)
+                v = min(v, speed_law(delta, self.p.speed.v_max, self.p.alpha))
+                degraded = (t - self.last_wheel_t > self.p.odom_timeout
+                            or self.failed_registrations >= self.p.diverged_slow_after or self.off_road)
+                if t - self.last_wheel_t > self.p.odom_timeout:
+                    self.counts["dropout_ticks"] += 1
+                if degraded:
+                    v = min(v, self.p.degraded_speed)
+                if state == "INTERSECTION" and self.mission.current_manoeuvre in ("left", "right"):
+                    v = min(v, self.p.turn_speed)
+                self.v_cmd = v
+        steer_rate = self.steer_pid.step(self.delta_cmd, steer_meas, dt)
+        accel = self.speed_pid.step(self.v_cmd, v_meas, dt)
+        if self.v_cmd == 0.0 and v_meas < 0.5:
+            accel = -self.p.max_brake if v_meas > 0.05 else min(accel, 0.0)
+        return steer_rate, accel

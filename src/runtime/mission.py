@@ -1,0 +1,104 @@
+"""Mission finite state machine of MapLite (thesis 3.3.4, last paragraph).
+
+The route is broken into sub-tasks: wait for a goal, drive to the next intersection, make the
+route's choice there (left / right / straight), and stop at the goal.
+
+    WAIT_GOAL --set_goal--> DRIVE <--passed--> INTERSECTION
+    DRIVE --remaining < goal_radius and stopped--> ARRIVED (then WAIT_GOAL on the next goal)
+    any --no route (goal off the graph / unreachable)--> STOPPED (retried every tick, back to DRIVE)
+
+Progress along the route is the vehicle's projection onto it, searched in a window around the
+last progress so that a route that passes near itself is not short-cut.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from src.runtime.route_planner import Route
+
+WAIT_GOAL, DRIVE, INTERSECTION, ARRIVED, STOPPED = "WAIT_GOAL", "DRIVE", "INTERSECTION", "ARRIVED", "STOPPED"
+
+
+def project_progress(route: Route, point, s_prev: float, back: float = 10.0, ahead: float = 60.0) -> tuple[float, float]:
+    """(arc length of the nearest route point within [s_prev - back, s_prev + ahead], distance to it)."""
+    p = route.points
+    lo = np.searchsorted(route.s, s_prev - back, side="left")
+    hi = np.searchsorted(route.s, s_prev + ahead, side="right")
+    lo, hi = max(lo - 1, 0), min(max(hi, lo + 2), len(p))
+    a, b = p[lo:hi - 1], p[lo + 1:hi]
+    if len(a) == 0:
+        return float(route.s[-1]), float(np.linalg.norm(p[-1] - point))
+    ab = b - a
+    L2 = np.maximum((ab ** 2).sum(1), 1e-12)
+    t = np.clip(((point - a) * ab).sum(1) / L2, 0, 1)
+    d = np.linalg.norm(a + t[:, None] * ab - point, axis=1)
+    i = int(np.argmin(d))
+    return float(route.s[lo + i] + t[i] * np.sqrt(L2[i])), float(d[i])
+
+
+def manoeuvre(route: Route, s_node: float, span: float = 10.0) -> str:
+    """'left' | 'right' | 'straight' from the route heading before and after a node."""
+    def heading(s0, s1):
+        x = np.interp([s0, s1], route.s, route.points[:, 0])
+        y = np.interp([s0, s1], route.s, route.points[:, 1])
+        return np.arctan2(y[1] - y[0], x[1] - x[0])
+    d = (heading(s_node, s_node + span) - heading(s_node - span, s_node) + np.pi) % (2 * np.pi) - np.pi
+    return "straight" if abs(d) < np.radians(30) else ("left" if d > 0 else "right")
+
+
+@dataclass
+class MissionFSM:
+    intersection_radius: float = 12.0   # ours: distance to an intersection node that starts the sub-task
+    goal_radius: float = 3.0            # ours
+    stopped_speed: float = 0.3          # ours
+    state: str = WAIT_GOAL
+    goal: np.ndarray | None = None
+    progress: float = 0.0
+    next_node: int = 0
+    current_manoeuvre: str = ""
+    traversals: list = field(default_factory=list)   # (node id, manoeuvre)
+    reason: str = ""
+
+    def set_goal(self, goal) -> None:
+        self.goal = np.asarray(goal, dtype=float)
+        self.state, self.progress, self.next_node, self.reason = DRIVE, 0.0, 0, ""
+
+    def new_route(self) -> None:
+        """A (re)planned route starts at the vehicle: restart progress along it."""
+        self.progress, self.next_node = 0.0, 0
+
+    def fail(self, reason: str) -> None:
+        if self.goal is not None and self.state != ARRIVED:
+            self.state, self.reason = STOPPED, reason
+
+    def update(self, route: Route | None, pose_map, speed: float, intersection_nodes: set | None = None) -> str:
+        if self.state in (WAIT_GOAL, ARRIVED) or self.goal is None:
+            return self.state
+        if route is None or len(route.points) < 2:
+            self.state = STOPPED
+            return self.state
+        if self.state == STOPPED:
+            self.state, self.reason = DRIVE, ""
+        self.progress, _ = project_progress(route, np.asarray(pose_map[:2]), self.progress)
+        remaining = route.length - self.progress
+        # intersections passed: node_s behind the vehicle by more than the radius
+        while self.next_node < len(route.nodes) and route.node_s[self.next_node] < self.progress - self.intersection_radius:
+            node = route.nodes[self.next_node]
+            if intersection_nodes is None or node in intersection_nodes:
+                self.traversals.append((node, manoeuvre(route, route.node_s[self.next_node])))
+            self.next_node += 1
+        self.state = DRIVE
+        if self.next_node < len(route.nodes) and abs(route.node_s[self.next_node] - self.progress) < self.intersection_radius:
+            node = route.nodes[self.next_node]
+            if intersection_nodes is None or node in intersection_nodes:
+                self.state = INTERSECTION
+                self.current_manoeuvre = manoeuvre(route, route.node_s[self.next_node])
+        if remaining < self.goal_radius and speed < self.stopped_speed:
+            self.state = ARRIVED
+        return self.state
+
+    def remaining(self, route: Route | None) -> float | None:
+        return None if route is None else float(route.length - self.progress)

@@ -1,0 +1,91 @@
+"""MapLite closed loop (thesis 3.4) on a small synthetic network, and the faults of issue 6."""
+
+import numpy as np
+import pytest
+
+from src.runtime.maplite_stack import MapLiteStack, StackParams
+from src.runtime.mission import STOPPED, WAIT_GOAL
+from src.sim.maplite.closed_loop import Scenario, SimParams, drive, start_pose_towards
+from src.sim.maplite.sensors import SensorParams
+from src.sim.maplite.world import WorldParams
+from tests.maplite.conftest import make_map
+
+FAST = dict(variational_every=2)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    # a 300 x 200 m block with a cross street, plus a detached road (unreachable goal)
+    nodes = {0: (0, 0), 1: (150, 0), 2: (300, 0), 3: (300, 200), 4: (150, 200), 5: (0, 200),
+             6: (800, 0), 7: (900, 0)}
+    edges = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 0), (1, 4), (6, 7)]
+    m = make_map(nodes, edges)
+    world = WorldParams(max_displacement=6.0, long_wavelength=(300.0, 600.0))
+    return Scenario(m, world, seed=3)
+
+
+def test_drives_to_goal_without_interventions_and_registration_beats_odometry(scenario):
+    goal = np.array([90.0, 0.0])                                  # 70 m down the first road
+    start, length = start_pose_towards(scenario, np.array([20.0, 0.0]), goal)
+    log = drive(scenario, start, [goal], StackParams.from_dict(FAST), sensors=SensorParams(n_points=1200),
+                seed=4, max_time=30.0)
+    s = log.summary()
+    assert s["goals_reached"] == 1 and s["interventions"] == 0 and s["faults"] == 0
+    assert s["km"] == pytest.approx(length / 1000, abs=0.01)
+    assert s["rmse_after_mean"] < s["rmse_before_mean"]            # GPS start error removed by registration
+    assert log.counts["registration_ok"] > 0.9 * log.counts["scans"]
+
+
+def test_unreachable_and_off_graph_goals_stop_safely(scenario):
+    start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([150.0, 100.0]))
+    stack = MapLiteStack(scenario.map, start, StackParams(), distance_map=scenario.dmap, graph=scenario.graph)
+    assert not stack.set_goal([150.0, 600.0])                      # 400 m off the graph: rejected
+    assert stack.mission.state == WAIT_GOAL
+    assert stack.set_goal([850.0, 0.0])                            # on the detached road
+    pts = np.random.default_rng(0).uniform(-20, 20, (800, 2))
+    stack.on_scan(0.1, pts, np.abs(pts[:, 1]) < 3)
+    assert stack.mission.state == STOPPED and stack.status["route"].startswith("no_route")
+    steer, accel = stack.control(0.15, 0.0, 0.0, 0.05)
+    assert accel <= 0.0 and stack.v_cmd == 0.0 and not stack.faults
+
+
+def test_empty_offroad_scans_dropouts_and_bad_input_degrade(scenario):
+    start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([150.0, 100.0]))
+    p = StackParams.from_dict({"degraded_speed": 2.0})
+    stack = MapLiteStack(scenario.map, start, p, distance_map=scenario.dmap, graph=scenario.graph)
+    assert stack.set_goal([150.0, 100.0])
+    rng = np.random.default_rng(1)
+    t = 0.0
+    for k in range(20):                                             # drive a little with good scans
+        t += 0.1
+        stack.on_wheel_speed(t, 5.0)
+        stack.on_imu(t, 0.0)
+        pts = rng.uniform(-25, 25, (1500, 2))
+        stack.on_scan(t, pts, np.abs(pts[:, 1]) < 3)
+        stack.control(t, 5.0, 0.0, 0.1)
+    stack.on_scan(t + 0.1, np.zeros((0, 2)), np.zeros(0, bool))    # empty scan
+    assert stack.status["registration"] == "no_road_points"
+    pts = rng.uniform(-25, 25, (1500, 2))
+    stack.on_scan(t + 0.2, pts, np.zeros(1500, bool))              # all off-road: we left the road
+    assert stack.off_road or stack.path_odom is not None
+    stack.control(t + 0.25, 5.0, 0.0, 0.05)
+    assert stack.v_cmd <= 2.0 + 1e-9
+    # odometry dropout: no wheel speed for 2 s -> slow down, no exception
+    stack.on_scan(t + 0.3, pts, np.abs(pts[:, 1]) < 3)
+    stack.control(t + 2.5, 5.0, 0.0, 0.05)
+    assert stack.v_cmd <= 2.0 + 1e-9 and stack.counts["dropout_ticks"] >= 1
+    # garbage never raises out of the loop
+    stack.on_scan(t + 2.6, np.full((10, 3), np.nan), np.ones(7, bool))
+    stack.control(t + 2.65, float("nan"), 0.0, 0.05)
+    assert stack.faults and "scan" in stack.faults[0]
+    with pytest.raises(ValueError, match="unknown keys"):
+        StackParams.from_dict({"lookahed": 8.0})
+
+
+def test_dropout_window_in_closed_loop(scenario):
+    goal = np.array([300.0, 100.0])
+    start, _ = start_pose_towards(scenario, np.array([40.0, 0.0]), goal)
+    sim = SimParams(dropouts=((4.0, 6.0),))
+    log = drive(scenario, start, [goal], StackParams.from_dict(FAST), sim=sim, sensors=SensorParams(n_points=1000),
+                seed=2, max_time=8.0)
+    assert log.counts["dropout_ticks"] > 0 and not log.faults and not log.interventions

@@ -1,0 +1,106 @@
+"""Route planning (thesis 3.3.4): A* known answers, Algorithm 1 fast replanning, faults; mission FSM."""
+
+import numpy as np
+import pytest
+
+from src.runtime.mission import (
+    ARRIVED,
+    DRIVE,
+    INTERSECTION,
+    STOPPED,
+    WAIT_GOAL,
+    MissionFSM,
+    manoeuvre,
+)
+from src.runtime.route_planner import (
+    FastReplanner,
+    RoadGraph,
+    RouteError,
+    distance_to_path,
+    fast_update,
+    networkx_astar_length,
+)
+from tests.maplite.conftest import make_map
+
+
+def test_astar_known_answer_and_matches_networkx(grid_map):
+    g = RoadGraph(grid_map)
+    nodes, cost = g.astar({0: 0.0}, {8: 0.0})
+    assert cost == pytest.approx(400.0) and nodes[0] == 0 and nodes[-1] == 8 and len(nodes) == 5
+    for a, b in [(0, 8), (2, 6), (1, 7), (3, 5)]:
+        assert g.astar({a: 0.0}, {b: 0.0})[1] == pytest.approx(networkx_astar_length(g, a, b))
+
+
+def test_plan_from_mid_edge_pose_respects_heading(grid_map):
+    g = RoadGraph(grid_map)
+    # on edge 0-1 at x = 30 heading east, goal at node 6 (0, 200): must continue east, then come back
+    r = g.plan([30.0, 0.0], 0.0, [0.0, 200.0])
+    assert r.length == pytest.approx(70 + 200 + 100, abs=1e-6)     # 1 -> 4 -> 7 -> 6
+    # heading west: straight back to node 0 then north
+    r = g.plan([30.0, 0.0], np.pi, [0.0, 200.0])
+    assert r.length == pytest.approx(30 + 200, abs=1e-6)
+    assert np.max(np.linalg.norm(np.diff(r.points, axis=0), axis=1)) <= 1.0 + 1e-9   # dense waypoints
+    assert r.nodes == [0, 3, 6]
+
+
+def test_oneway_is_respected():
+    m = make_map({0: (0, 0), 1: (100, 0), 2: (100, 100), 3: (0, 100)}, [(0, 1), (1, 2), (2, 3), (3, 0)], oneway={0})
+    g = RoadGraph(m)
+    nodes, cost = g.astar({1: 0.0}, {0: 0.0})        # 1 -> 0 is against the one-way: go round
+    assert cost == pytest.approx(300.0) and nodes == [1, 2, 3, 0]
+
+
+def test_goal_off_graph_and_unreachable():
+    m = make_map({0: (0, 0), 1: (100, 0), 2: (500, 0), 3: (600, 0)}, [(0, 1), (2, 3)])
+    g = RoadGraph(m)
+    with pytest.raises(RouteError, match="from the road graph"):
+        g.plan([10.0, 0.0], 0.0, [50.0, 300.0])
+    with pytest.raises(RouteError, match="unreachable"):
+        g.plan([10.0, 0.0], 0.0, [550.0, 0.0])
+    rp = FastReplanner(g)
+    path, status = rp.step([550.0, 0.0], np.array([10.0, 0.0, 0.0]), np.zeros(3))
+    assert path is None and status.startswith("no_route")
+
+
+def test_algorithm1_fast_update_and_deviation_replan(grid_map):
+    rp = FastReplanner(RoadGraph(grid_map), recalculate_threshold=8.0)
+    goal = np.array([200.0, 200.0])
+    path, status = rp.step(goal, np.array([10.0, 0.0, 0.0]), np.zeros(3))
+    assert status == "planned" and rp.stats["astar"] == 1
+    # the registration moved the map by (2, -1): the path moves with it, no A*
+    T = np.array([2.0, -1.0, 0.0])
+    path2, status = rp.step(goal, np.array([20.0, 1.0, 0.0]), T)
+    assert status == "fast_update" and rp.stats["astar"] == 1
+    assert np.allclose(path2, rp.route.points + [2.0, -1.0])
+    assert np.allclose(fast_update(rp.route, T), path2)
+    # the vehicle is 20 m off the route: A* again
+    _, status = rp.step(goal, np.array([50.0, 20.0, 0.0]), T)
+    assert status == "replanned" and rp.stats["astar"] == 2
+    # the 'no smart replanning' ablation runs A* every time
+    dumb = FastReplanner(RoadGraph(grid_map), smart=False)
+    for _ in range(3):
+        dumb.step(goal, np.array([10.0, 0.0, 0.0]), np.zeros(3))
+    assert dumb.stats["astar"] == 3
+    assert distance_to_path(np.array([50.0, 5.0]), np.array([[0.0, 0.0], [100.0, 0.0]])) == pytest.approx(5.0)
+
+
+def test_mission_fsm_sequence(grid_map):
+    g = RoadGraph(grid_map)
+    route = g.plan([10.0, 0.0], 0.0, [200.0, 150.0])      # east to node 2, then north
+    fsm = MissionFSM()
+    assert fsm.update(route, [10.0, 0.0, 0.0], 0.0) == WAIT_GOAL
+    fsm.set_goal([200.0, 150.0])
+    inter = {1, 2, 5}
+    states = []
+    for s in np.arange(0, route.length + 1, 2.0):
+        xy = np.array([np.interp(s, route.s, route.points[:, 0]), np.interp(s, route.s, route.points[:, 1])])
+        states.append(fsm.update(route, xy, 5.0, inter))
+    assert DRIVE in states and INTERSECTION in states
+    assert [n for n, _ in fsm.traversals] == [1, 2, 5]
+    assert dict(fsm.traversals)[2] == "left" and dict(fsm.traversals)[1] == "straight"
+    assert fsm.update(route, route.points[-1], 0.0, inter) == ARRIVED
+    fsm2 = MissionFSM()
+    fsm2.set_goal([0.0, 0.0])
+    fsm2.fail("no_route")
+    assert fsm2.state == STOPPED and fsm2.update(None, [0, 0, 0], 0.0) == STOPPED
+    assert manoeuvre(route, route.node_s[list(route.nodes).index(2)]) == "left"
