@@ -55,6 +55,25 @@ class _RoadMetrics:
         for key in ("precision", "recall", "f1", "accuracy"):
             self.log(f"{stage}/{key}", float(m[key]), prog_bar=key == "f1")
 
+    # validation/test hooks shared by both modules; each defines _eval_step(stage, batch)
+    def on_validation_epoch_start(self):
+        self._reset("val")
+
+    def validation_step(self, batch, batch_idx):
+        self._eval_step("val", batch)
+
+    def on_validation_epoch_end(self):
+        self._log_counts("val")
+
+    def on_test_epoch_start(self):
+        self._reset("test")
+
+    def test_step(self, batch, batch_idx):
+        self._eval_step("test", batch)
+
+    def on_test_epoch_end(self):
+        self._log_counts("test")
+
 
 def balanced_bce(logits: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
     keep = label >= 0
@@ -62,6 +81,7 @@ def balanced_bce(logits: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
     pos = y.sum().clamp_min(1.0)
     weight = torch.where(y > 0, (len(y) - pos) / pos, torch.ones_like(y)).clamp(max=20.0)
     return F.binary_cross_entropy_with_logits(logits[keep], y, weight=weight)
+
 
 
 class RoadSVMModule(_RoadMetrics, L.LightningModule):
@@ -104,24 +124,6 @@ class RoadSVMModule(_RoadMetrics, L.LightningModule):
         y = batch["label"][keep].float() * 2 - 1
         self.log(f"{stage}/loss", torch.clamp(1 - y * scores[keep], min=0).square().mean(), batch_size=1)
         self._score(stage, batch, scores)
-
-    def on_validation_epoch_start(self):
-        self._reset("val")
-
-    def validation_step(self, batch, batch_idx):
-        self._eval_step("val", batch)
-
-    def on_validation_epoch_end(self):
-        self._log_counts("val")
-
-    def on_test_epoch_start(self):
-        self._reset("test")
-
-    def test_step(self, batch, batch_idx):
-        self._eval_step("test", batch)
-
-    def on_test_epoch_end(self):
-        self._log_counts("test")
 
     def configure_optimizers(self):
         return None
@@ -177,24 +179,6 @@ class RoadNetModule(_RoadMetrics, L.LightningModule):
         logits = self.logits(batch)
         self.log(f"{stage}/loss", balanced_bce(logits, batch["label"]), batch_size=1)
         self._score(stage, batch, logits)
-
-    def on_validation_epoch_start(self):
-        self._reset("val")
-
-    def validation_step(self, batch, batch_idx):
-        self._eval_step("val", batch)
-
-    def on_validation_epoch_end(self):
-        self._log_counts("val")
-
-    def on_test_epoch_start(self):
-        self._reset("test")
-
-    def test_step(self, batch, batch_idx):
-        self._eval_step("test", batch)
-
-    def on_test_epoch_end(self):
-        self._log_counts("test")
 
     def configure_optimizers(self):
         return torch.optim.AdamW(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
