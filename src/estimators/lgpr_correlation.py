@@ -228,11 +228,7 @@ class CorrelationLocalizer:
             if r >= lv.accept:
                 break
         r, q, u, lv = valid or best
-        if self.cfg.yaw_polish_deg > 0:
-            r, q, u = self._polish_yaw(scorer, lv, frame_of, r, q, u)
-        pose = self._pose(q[None, :], frame_of, lv)
-        x, y, yaw, roll, pitch = (float(v[0]) for v in pose)
-        name = lv.name
+        # the reason is judged on the search result itself, before the yaw polish moves r and u
         status, reason = OK, ""
         if u < self.cfg.min_overlap:
             status, reason = NO_FIX, f"overlap u={u} < min_overlap={self.cfg.min_overlap}"
@@ -241,6 +237,13 @@ class CorrelationLocalizer:
             status, reason = NO_FIX, (f"correlation {r:.3f} below min_correlation of level {lv.name!r} "
                                       f"({lv.min_correlation})" if r < lv.min_correlation else
                                       f"overlap u={u} below level {lv.name!r}'s floor {floor}")
+        if self.cfg.yaw_polish_deg > 0:
+            r, q, u = self._polish_yaw(scorer, lv, frame_of, r, q, u)
+            if status == OK and u < self.cfg.min_overlap:
+                status, reason = NO_FIX, f"overlap u={u} < min_overlap={self.cfg.min_overlap} after the yaw polish"
+        pose = self._pose(q[None, :], frame_of, lv)
+        x, y, yaw, roll, pitch = (float(v[0]) for v in pose)
+        name = lv.name
         return Fix(x, y, float(wrap_to_pi(yaw)), roll, pitch, float(r), int(u), status, reason, scorer.evaluations, name)
 
     # -- internals ------------------------------------------------------------------------------

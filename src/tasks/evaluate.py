@@ -67,6 +67,10 @@ def load_estimates(cfg: DictConfig, run, lever: np.ndarray) -> tuple[np.ndarray,
 
 
 def run(cfg: DictConfig) -> dict:
+    if cfg.benchmark.name == "weather":  # both LGPR localizers on Localization in Weather (thesis Table 5.1)
+        from src.tasks.weather_benchmark import run_weather_benchmark
+
+        return run_weather_benchmark(cfg)
     if cfg.benchmark.name == "road_segmentation":  # lidar benchmark (thesis Table 3.1), no GROUNDED data
         from src.models.road_segmentation_benchmark import run_benchmark
 

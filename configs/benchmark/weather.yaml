@@ -1,0 +1,17 @@
+# Localization in Weather benchmark, both LGPR localizers (thesis Table 5.1, Figs. 5-9, 5-11; 6.3.1):
+# `python evaluate.py benchmark=weather`. Clear maps, causal runs along every test target run.
+name: weather
+routes: [5]              # test routes (configs/data/lgpr_windows.yaml routes.test)
+target_weathers: [clear, snow, rain]
+run_ids: null            # optional subset of target run ids (null: every target run on `routes`)
+every: 2                 # localize every k-th LGPR frame (1: the sensor's 126 Hz)
+max_frames: 0            # 0: whole run; > 0: at most this many localized frames per target run
+# LGPRNet ONNX file (written by `python export.py model=lgprnet ckpt_path=...`); null: the benchmark
+# evaluates the correlation localizer only and says so in weather.json ("lgprnet": null + reason)
+lgprnet_onnx: null      # e.g. benchmark.lgprnet_onnx=logs/train/runs/<time>/checkpoints/last.onnx
+lgprnet_min_probability: 0.5
+lgprnet_geometry: null    # null: the window constants stored in the ONNX metadata (n_window, length_m, ...)
+correlation_config: ${paths.root_dir}/configs/estimator/lgpr_correlation.yaml
+packed_dir: null         # null: ${data.packed_dir}/<name of data.root> (as `python train.py` packs it)
+output_dir: ${paths.results_dir}
+plots: true
