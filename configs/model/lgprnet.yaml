@@ -19,6 +19,12 @@ model:
   stem_width: 0.5           # ours: conv1/conv2 width multiplier; the stem compares the target with all 9 frames
   conv1_stride: [1, 3]      # ours: conv1 stride (channels, depth bins)
   pairing_shifts: [0]       # ours: target x frame products (Eq. 5.1 terms) fed to conv1 with the frames ([-1, 0, 1]: also at +-1 channel lateral shifts; [] = thesis input only)
+  # ours, beyond the thesis: Eq. 5.1 of the target against every window frame at lateral shifts of
+  # -4..4 channels in half-channel steps (+-0.55 m) and depth stretches up to 9% either way (rain
+  # stretches frames by 3-8%, 5.7.4), through a corr_hidden MLP into the main fc ([] = off)
+  corr_shifts: [-4.0, -3.5, -3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+  corr_stretches: [0.917, 0.943, 0.971, 1.0, 1.03, 1.06, 1.09]
+  corr_hidden: 128
   aux_hidden: 64            # aux head fc width (GoogLeNet: 1024)
   dropout: 0.1
   aux_dropout: 0.1

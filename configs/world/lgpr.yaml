@@ -118,8 +118,9 @@ sensors:                   # src.sim.lgpr.vehicle.SensorParams (thesis 5.4.2, 5.
   rtk_yaw_error_rad: 0.001         # ours
   velocity_noise_mps: 0.02         # ours
   rate_noise_rps: 0.001            # ours
-  lgpr_gps_error_m: 1.2            # ours: uncorrected GPS of the LGPR unit, metre level (5.4.2, 5.7.1)
-  lgpr_gps_error_tau_s: 40.0       # ours: slowly varying
+  lgpr_gps_error_m: 1.2            # ours: horizontal RMS of the LGPR unit's uncorrected GPS; thesis 5.7.3: GPS "typically >1 m"
+  lgpr_gps_error_tau_s: 40.0       # ours: slowly varying (atmosphere, ephemeris, multipath)
+  lgpr_gps_error_max_m: 2.0        # ours: soft radial bound, the receiver's accuracy class; the localizers' wide search (+-2 m) covers it
   lgpr_gps_yaw_error_rad: 0.02     # ours
   encoder_scale_error: 0.004       # ours: per-wheel scale error (tyre radius)
   encoder_resolution_m: 0.01       # ours: hall-effect pole spacing (6.5.2)

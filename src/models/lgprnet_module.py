@@ -66,7 +66,8 @@ class LGPRNetModule(L.LightningModule):
     def __init__(self, geometry: dict, num_channels: int = 11, num_depth_bins: int = 369, width: float = 1.0,
                  aux_hidden: int = 1024, dropout: float = 0.4, aux_dropout: float = 0.7,
                  stem_width: float | None = None, conv1_stride: Sequence[int] = (1, 2),
-                 pairing_shifts: Sequence[int] = (),
+                 pairing_shifts: Sequence[int] = (), corr_shifts: Sequence[float] = (),
+                 corr_stretches: Sequence[float] = (1.0,), corr_hidden: int = 128,
                  loss_weights: Sequence[float] = (0.5, 0.25, 0.25), pose_weights: Sequence[float] = EQ61_WEIGHTS,
                  in_window_weight: float = 0.5, lr: float = 1e-3, weight_decay: float = 1e-4,
                  torch_threads: int | None = None, name: str = "lgprnet", **_ignored: Any):
@@ -74,12 +75,14 @@ class LGPRNetModule(L.LightningModule):
         # plain containers, so checkpoints load with torch.load(weights_only=True) (no omegaconf types)
         geometry, loss_weights, pose_weights = _plain(geometry), _plain(loss_weights), _plain(pose_weights)
         conv1_stride, pairing_shifts = _plain(conv1_stride), _plain(pairing_shifts)
+        corr_shifts, corr_stretches = _plain(corr_shifts), _plain(corr_stretches)
         self.save_hyperparameters()
         self.geometry = dict(geometry)
         n_frames = int(self.geometry["n_window"]) + 1
         self.net = LGPRNet(n_frames, num_channels, num_depth_bins, width=width, aux_hidden=aux_hidden,
                            dropout=dropout, aux_dropout=aux_dropout, stem_width=stem_width,
-                           conv1_stride=tuple(conv1_stride), pairing_shifts=tuple(pairing_shifts))
+                           conv1_stride=tuple(conv1_stride), pairing_shifts=tuple(pairing_shifts),
+                           corr_shifts=tuple(corr_shifts), corr_stretches=tuple(corr_stretches), corr_hidden=corr_hidden)
         self.register_buffer("pose_w", torch.tensor(list(pose_weights), dtype=torch.float32), persistent=False)
         self.example_input_array = torch.zeros(1, n_frames, num_channels, num_depth_bins)
         self._eval: dict[str, list] = {}

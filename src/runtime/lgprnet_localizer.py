@@ -10,9 +10,22 @@ probability. Bad input (wrong frame shape, non-finite values, a coarse pose off 
 window past its end) and a low in-window probability give a ``Fix`` with ``ok=False`` and the
 reason: "no fix", never a wrong pose and never an exception.
 
+Acquisition (``search_m`` > 0, used whenever the prior is the unit's GPS): one window covers
+only +-length/2 along the track, less than the GPS error can be (``sensors.lgpr_gps_error_max_m``
+2 m, 5.4.2), so windows are centred at the coarse pose and at steps of half a window length up
+to ``search_m`` either side, run as one batch, and the one with the highest in-window
+probability gives the fix (beyond the thesis: the use 5.6.2's future-work output is meant for).
+
 ``localize_run`` runs it causally along a packed target run (each estimate uses only frames up
-to its time, 6.3.1): the prior is the previous estimate, or the LGPR unit's own GPS
-(``lgpr_utm_x, lgpr_utm_y, lgpr_yaw``) at the start and after a "no fix".
+to its time, 6.3.1), with the tracking policy of the correlation localizer's run
+(``src.estimators.lgpr_correlation.localize_run``): the prior is the last fix moved by a
+constant-velocity model (a line through the fixes of the last ``velocity_window_s``), searched
+over ``acquire_m`` when the frame before had no fix; after ``lost_after_s`` without a fix, and
+at the start, it is the LGPR unit's own GPS (``lgpr_utm_x, lgpr_utm_y, lgpr_yaw``), searched
+over ``acquire_m``. While tracking, a fix farther than ``gate_m`` (along, lateral) from the
+prediction is "no fix" (an innovation gate: the correlation localizer's tracking search cannot
+leave its +-0.25 m region either); a wrong track then ends by ``lost_after_s`` and GPS
+re-acquisition.
 """
 
 from __future__ import annotations
@@ -53,6 +66,7 @@ class Fix:
     pose: np.ndarray | None
     probability: float
     reason: str = ""
+    window_s: tuple[float, float] | None = None  # arc length of the first and last frame of the window used
 
 
 def _no_fix(reason: str, probability: float = 0.0) -> Fix:
@@ -91,45 +105,75 @@ class LGPRNetLocalizer:
         p = run.poses
         return cls(model_path, run.frames("gmr"), np.stack([p["x"], p["y"], p["yaw"]], -1), **kwargs)
 
-    def window(self, coarse_pose) -> tuple[np.ndarray | None, str]:
-        """Window indices (1, N_W) around a coarse vehicle pose, or (None, reason)."""
+    def window(self, coarse_pose, search_m: float = 0.0) -> tuple[np.ndarray | None, str]:
+        """Window indices (K, N_W) around a coarse vehicle pose (K = 1 unless ``search_m`` > 0: the
+        windows centred every half window length within +-``search_m``), each moved inward where
+        it would run off the map, or (None, reason) for a coarse pose more than half a window
+        beyond either end."""
         coarse = np.asarray(coarse_pose, dtype=float)
         if coarse.shape != (3,) or not np.isfinite(coarse).all():
             return None, f"coarse pose {coarse.shape} not a finite (x, y, yaw)"
         s, d, _ = self.track.project(vehicle_to_array(coarse, self.array_offset_m)[None, :2])
         if abs(d[0]) > self.max_offset_m:
             return None, f"coarse pose {abs(d[0]):.1f} m from the map track (max {self.max_offset_m} m)"
-        idx, valid = self.track.window_indices(s, self.geom)
-        if not valid[0]:
+        half = 0.5 * self.geom.length_m
+        if not -half <= s[0] <= self.track.length + half:
+            return None, f"coarse pose {s[0]:.1f} m along a {self.track.length:.1f} m map: past the end of the map"
+        n = int(np.ceil(max(float(search_m), 0.0) / half))
+        offsets = np.linspace(-n, n, 2 * n + 1) * min(half, float(search_m) / max(n, 1))
+        # near a map end the window is moved inward (the target may lie anywhere in it), not dropped
+        centres = np.unique(np.clip(s[0] + offsets, half, max(half, self.track.length - half)).round(3))
+        idx, valid = self.track.window_indices(centres, self.geom)
+        if not valid.any():
             return None, "window runs past the end of the map"
-        return idx, ""
+        return idx[valid], ""
 
-    def localize(self, target_frame: np.ndarray, coarse_pose) -> Fix:
-        """Vehicle pose of one target frame given a coarse vehicle pose; "no fix" on bad input."""
+    def localize(self, target_frame: np.ndarray, coarse_pose, search_m: float = 0.0) -> Fix:
+        """Vehicle pose of one target frame given a coarse vehicle pose; "no fix" on bad input.
+        ``search_m`` > 0: acquisition over windows within +-search_m along the track (module doc)."""
         frame = np.asarray(target_frame)
         if frame.shape != FRAME_SHAPE:
             return _no_fix(f"target frame shape {frame.shape}, expected {FRAME_SHAPE}")
         if not np.issubdtype(frame.dtype, np.number) or not np.isfinite(frame).all():
             return _no_fix("target frame has non-finite values")
-        idx, reason = self.window(coarse_pose)
+        idx, reason = self.window(coarse_pose, search_m)
         if idx is None:
             return _no_fix(reason)
-        build_inputs(self.track, idx, frame[None], self.geom, out=self._x)
-        pose, prob = self.model(self._x)
-        p = float(np.ravel(prob)[0])
-        if not np.isfinite(pose).all() or not np.isfinite(p):
+        x = self._x if len(idx) == 1 else np.empty((len(idx), *self._x.shape[1:]), dtype=np.float32)
+        build_inputs(self.track, idx, np.broadcast_to(frame, (len(idx), *FRAME_SHAPE)), self.geom, out=x)
+        pose, prob = self.model(x)
+        prob = np.ravel(prob)
+        if not np.isfinite(pose).all() or not np.isfinite(prob).all():
             return _no_fix("model output not finite")
+        best = int(np.argmax(prob))
+        p = float(prob[best])
         if p < self.min_probability:
             return _no_fix(f"in-window probability {p:.2f} < {self.min_probability}", p)
-        array_pose = decode_poses(self.track, idx, pose, self.geom)[0]
-        return Fix(True, array_to_vehicle(array_pose, self.array_offset_m), p)
+        array_pose = decode_poses(self.track, idx[best:best + 1], pose[best:best + 1], self.geom)[0]
+        s_win = (float(self.track.s[idx[best, 0]]), float(self.track.s[idx[best, -1]]))
+        return Fix(True, array_to_vehicle(array_pose, self.array_offset_m), p, window_s=s_win)
 
 
-def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, every: int = 1) -> dict[str, np.ndarray]:
-    """Run ``localizer`` causally along a packed target run (6.3.1).
+def _velocity(hist: list[tuple[float, float, float]], window_s: float) -> np.ndarray:
+    """Planar velocity (2,): least-squares slope of the (t, x, y) fixes of the last ``window_s``
+    (dropped from ``hist`` when older); zero with fewer than two fixes or no time span."""
+    while hist and hist[-1][0] - hist[0][0] > window_s:
+        hist.pop(0)
+    h = np.asarray(hist, dtype=float).reshape(-1, 3)
+    if len(h) < 2 or np.ptp(h[:, 0]) <= 0:
+        return np.zeros(2)
+    return np.polyfit(h[:, 0] - h[-1, 0], h[:, 1:], 1)[0]
+
+
+def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, every: int = 1,
+                 acquire_m: float = 0.0, lost_after_s: float = 0.5, velocity_window_s: float = 0.25,
+                 gate_m: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """Run ``localizer`` causally along a packed target run (6.3.1; policy in the module docstring).
 
     Returns arrays per localized frame: ``frame_id``, ``timestamp``, ``estimate`` (N, 3) vehicle
-    poses (NaN where no fix), ``ok``, ``probability``, ``prior`` (N, 3) the coarse pose used, and
+    poses (NaN where no fix), ``ok``, ``probability``, ``prior`` (N, 3) the coarse pose used (on a
+    "no fix" frame: what a consumer coasts on), ``source`` ('track' or 'gps'), ``window_s`` (N, 2)
+    arc lengths of the first and last frame of the window of each fix (NaN without one), and
     ``truth`` (N, 3) the packed ground truth (for evaluation only; never used to localize).
     """
     from src.data.grounded.packer import open_packed
@@ -137,21 +181,38 @@ def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, eve
     run = open_packed(packed_target_dir)
     p = run.poses
     frames = run.frames("gmr")
+    t_all = np.asarray(p["timestamp"], dtype=float)
     gps = array_to_vehicle(np.stack([p["lgpr_utm_x"], p["lgpr_utm_y"], p["lgpr_yaw"]], -1), localizer.array_offset_m)
     rows = np.arange(0, len(run), max(int(every), 1))
     est = np.full((len(rows), 3), np.nan)
     prior = np.empty((len(rows), 3))
     ok = np.zeros(len(rows), dtype=bool)
     prob = np.zeros(len(rows))
-    last = None
+    window_s = np.full((len(rows), 2), np.nan)
+    source = np.empty(len(rows), dtype=object)
+    hist: list[tuple[float, float, float]] = []
+    last_t, last_pose, prev_ok = -np.inf, None, False
     for k, i in enumerate(rows):
-        prior[k] = gps[i] if last is None else last
-        fix = localizer.localize(frames[i], prior[k])
-        ok[k], prob[k] = fix.ok, fix.probability
-        if fix.ok:
-            est[k] = last = fix.pose
+        t = t_all[i]
+        if last_pose is not None and t - last_t <= lost_after_s:
+            v = _velocity(hist, velocity_window_s)
+            prior[k] = last_pose + np.array([v[0], v[1], 0.0]) * (t - last_t)
+            search, source[k] = (0.0 if prev_ok else acquire_m), "track"
         else:
-            last = None
+            prior[k], search, source[k] = gps[i], acquire_m, "gps"
+            hist.clear()
+        fix = localizer.localize(frames[i], prior[k], search_m=search)
+        if fix.ok and gate_m is not None and source[k] == "track" and prev_ok:
+            c, s_ = np.cos(prior[k][2]), np.sin(prior[k][2])
+            dx, dy = fix.pose[0] - prior[k][0], fix.pose[1] - prior[k][1]
+            if abs(c * dx + s_ * dy) > gate_m[0] or abs(-s_ * dx + c * dy) > gate_m[1]:
+                fix = _no_fix("fix outside the tracking gate", fix.probability)
+        ok[k], prob[k], prev_ok = fix.ok, fix.probability, fix.ok
+        if fix.ok:
+            est[k] = last_pose = fix.pose
+            last_t = t
+            hist.append((t, float(fix.pose[0]), float(fix.pose[1])))
+            window_s[k] = fix.window_s
     truth = np.stack([p["x"], p["y"], p["yaw"]], -1)[rows]
-    return {"frame_id": run.frame_ids[rows], "timestamp": np.asarray(p["timestamp"])[rows], "estimate": est,
-            "ok": ok, "probability": prob, "prior": prior, "truth": truth}
+    return {"frame_id": run.frame_ids[rows], "timestamp": t_all[rows], "estimate": est, "ok": ok,
+            "probability": prob, "prior": prior, "source": source.astype(str), "window_s": window_s, "truth": truth}

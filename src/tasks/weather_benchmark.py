@@ -8,8 +8,8 @@ trajectory plot per weather. Test routes ``benchmark.routes``; each target run (
 against the first clear map run of the same route, lane and direction.
 
 Errors are over all localized frames: a "no fix" frame carries what the localizer would coast on
-(the correlation localizer: its motion-model prediction; LGPRNet: the coarse prior it was given,
-i.e. the previous fix or the unit's GPS). The fix rate is reported beside. Ground truth is read
+(both localizers: their constant-velocity prediction from the last fixes, or the unit's GPS once
+lost). The fix rate is reported beside. Ground truth is read
 only to score. Lateral/longitudinal are RMSEs (``benchmarks.localization_in_weather``); "mean" is
 the mean of the per-frame planar error norms (Table 5.1's "mean error").
 
@@ -161,7 +161,10 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
             loc = LGPRNetLocalizer.from_packed(onnx, map_dir, geometry=_geometry(b, onnx),
                                                min_probability=float(b.lgprnet_min_probability))
             t0 = time.perf_counter()
-            r = lgprnet_run(loc, tgt_dir, every=int(b.every))
+            r = lgprnet_run(loc, tgt_dir, every=int(b.every), acquire_m=float(b.get("lgprnet_acquire_m", 0.0)),
+                            lost_after_s=float(b.get("lgprnet_lost_after_s", 0.5)),
+                            velocity_window_s=float(b.get("lgprnet_velocity_window_s", 0.25)),
+                            gate_m=tuple(b.lgprnet_gate_m) if b.get("lgprnet_gate_m") else None)
             if corr_cfg["max_frames"]:
                 r = {k: v[:corr_cfg["max_frames"]] for k, v in r.items()}
             timing[f"lgprnet_run_{tgt_id}_s"] = time.perf_counter() - t0
@@ -173,11 +176,8 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
             entry["lgprnet"] = mn["_est"]
             # Fig. 5-11: where the true target lay in the window the localizer built, and its error
             for k in np.flatnonzero(ok_n):
-                idx, _ = loc.window(r["prior"][k])
-                if idx is None:
-                    continue
+                s0, s1 = r["window_s"][k]
                 s_true = loc.track.project(vehicle_to_array(r["truth"][k][None], loc.array_offset_m)[:, :2])[0][0]
-                s0, s1 = loc.track.s[idx[0][0]], loc.track.s[idx[0][-1]]
                 if s1 > s0:
                     window_pos.append(((s_true - s0) / (s1 - s0),
                                        float(np.hypot(*(r["estimate"][k][:2] - r["truth"][k][:2])))))

@@ -8,7 +8,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "data" / "grounded_synth"
 PACKED = ROOT / "data" / "cache" / "grounded_packed" / "grounded_synth"
-TINY = {"width": 0.0625, "aux_hidden": 8, "dropout": 0.0, "aux_dropout": 0.0, "pairing_shifts": (-1, 0, 1)}
+TINY = {"width": 0.0625, "aux_hidden": 8, "dropout": 0.0, "aux_dropout": 0.0, "pairing_shifts": (-1, 0, 1),
+        "corr_shifts": (-1.0, -0.5, 0.0, 0.5, 1.0), "corr_stretches": (0.95, 1.0, 1.05), "corr_hidden": 16}
 
 
 def have_packed() -> bool:

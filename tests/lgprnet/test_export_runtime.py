@@ -61,7 +61,7 @@ def test_no_fix_cases(tiny_onnx):
         "non-finite": (np.full((11, 369), np.nan), (5.0, 0.0, 0.0)),
         "coarse pose": (target, (5.0, np.nan, 0.0)),
         "from the map track": (target, (5.0, 4.0, 0.0)),
-        "past the end": (target, (10.5, 0.0, 0.0)),
+        "past the end": (target, (12.5, 0.0, 0.0)),  # array 2.5 m past the 10 m map (> half a window)
     }
     for reason, (frame, coarse) in cases.items():
         fix = loc.localize(frame, coarse)
@@ -74,10 +74,50 @@ def test_no_fix_cases(tiny_onnx):
 @needs_data
 def test_localize_run_is_causal(tiny_onnx):
     loc = LGPRNetLocalizer.from_packed(tiny_onnx[0], PACKED / "run_0009", min_probability=0.0)
-    out = localize_run(loc, PACKED / "run_0010", every=400)
+    out = localize_run(loc, PACKED / "run_0010", every=20, velocity_window_s=0.0)
     n = len(out["frame_id"])
     assert n >= 3 and out["estimate"].shape == out["truth"].shape == (n, 3)
     ok = out["ok"]
-    for k in range(1, n):  # the prior of each frame is the previous estimate when there was one
+    assert out["source"][0] == "gps"
+    for k in range(1, n):  # without a velocity model the prior is the previous fix while tracking
         if ok[k - 1]:
+            assert out["source"][k] == "track"
             np.testing.assert_allclose(out["prior"][k], out["estimate"][k - 1])
+
+
+def test_constant_velocity_prior_known_answer():
+    from src.runtime.lgprnet_localizer import _velocity
+
+    hist = [(t, 1.0 + 2.0 * t, -0.5 * t) for t in np.arange(0.0, 1.0, 0.05)]
+    np.testing.assert_allclose(_velocity(hist, 0.25), [2.0, -0.5], atol=1e-9)
+    assert hist[0][0] >= 0.95 - 0.25 - 1e-9  # older fixes dropped
+    np.testing.assert_array_equal(_velocity([(0.0, 1.0, 1.0)], 0.25), [0.0, 0.0])
+
+
+def test_acquisition_windows_every_half_window(tiny_onnx):
+    frames, poses = straight_track()  # 10 m along +x
+    loc = LGPRNetLocalizer(tiny_onnx[0], frames, poses, min_probability=0.0)
+    # track arc length s = array x + 1.1 (the first map frame's array sits at x = -1.1)
+    idx, _ = loc.window((6.1, 0.0, 0.0), search_m=2.0)  # array at s = 6.1
+    centres = 0.5 * (loc.track.s[idx[:, 0]] + loc.track.s[idx[:, -1]])
+    np.testing.assert_allclose(centres, [4.1, 5.1, 6.1, 7.1, 8.1], atol=0.03)  # 2 m in 1 m (< 3.5 / 2) steps
+    idx, _ = loc.window((2.1, 0.0, 0.0), search_m=2.0)  # array at s = 2.1: windows moved inward at the map start
+    centres = 0.5 * (loc.track.s[idx[:, 0]] + loc.track.s[idx[:, -1]])
+    np.testing.assert_allclose(centres, [1.75, 2.1, 3.1, 4.1], atol=0.03)
+    idx, _ = loc.window((10.5, 0.0, 0.0))  # array 0.5 m past the map end: the last window of the map
+    assert loc.track.s[idx[0, -1]] == pytest.approx(loc.track.length)
+    assert len(loc.window((6.1, 0.0, 0.0))[0]) == 1
+
+
+def test_acquisition_takes_the_most_probable_window(tiny_onnx):
+    frames, poses = straight_track()
+    loc = LGPRNetLocalizer(tiny_onnx[0], frames, poses, min_probability=0.5)
+    # stand-in model: target at the centre of every window, most probably in the first one
+    loc.model = lambda x: (np.full((len(x), 3), 0.5, dtype=np.float32), np.linspace(0.9, 0.1, len(x)))
+    fix = loc.localize(frames[100], (6.1, 0.0, 0.0), search_m=2.0)
+    assert fix.ok and fix.probability == pytest.approx(0.9)
+    np.testing.assert_allclose(fix.pose, [4.1, 0.0, 0.0], atol=0.03)  # first window's centre, s = 4.1
+    assert fix.window_s == pytest.approx((2.35, 5.85), abs=0.03)
+    loc.model = lambda x: (np.full((len(x), 3), 0.5, dtype=np.float32), np.full(len(x), 0.2))
+    fix = loc.localize(frames[100], (6.1, 0.0, 0.0), search_m=2.0)
+    assert not fix.ok and "in-window probability 0.20" in fix.reason

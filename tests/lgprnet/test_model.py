@@ -1,5 +1,6 @@
 """LGPRNet structure, outputs and one training step (thesis 5.6.2-5.6.3)."""
 
+import pytest
 import torch
 
 from src.models.lgprnet import N_LAYERS, LGPRNet
@@ -99,3 +100,45 @@ def test_hparams_are_plain_for_weights_only_checkpoints():
     module = LGPRNetModule(geometry=OmegaConf.create(WindowGeometry().__dict__), width=0.0625, aux_hidden=8,
                            pairing_shifts=OmegaConf.create([0]))
     assert not any(OmegaConf.is_config(v) for v in module.hparams.values())
+
+
+def test_correlation_features_known_answers():
+    from src.models.lgprnet import CorrelationFeatures
+
+    g = torch.Generator().manual_seed(1)
+    target = torch.randn(11, 369, generator=g)
+    x = torch.randn(1, 4, 11, 369, generator=g)
+    x[0, 3] = target
+    x[0, 0] = target                                # frame 0: the target itself
+    x[0, 1] = 0.0
+    x[0, 1, 2:] = target[:-2]                       # frame 1: the target 2 channels higher
+    d = torch.arange(369.0)
+    src = (d / 1.05).clamp(max=368)                 # frame 2: the target stretched by 5% in depth
+    lo = src.floor().long().clamp(max=367)
+    x[0, 2] = target[:, lo] * (1 - (src - lo)) + target[:, lo + 1] * (src - lo)
+    shifts, stretches = (-2.0, -1.0, 0.0, 1.0, 2.0), (1 / 1.05, 1.0, 1.05)
+    r = CorrelationFeatures(11, 369, shifts, stretches)(x)
+    assert r.shape == (1, 3, 5, 3)
+    assert r[0, 0, 2, 1].item() == pytest.approx(1.0, abs=1e-5)
+    assert r[0, 1, 4, 1].item() == pytest.approx(1.0, abs=1e-5)  # shift +2 over the 9 overlapping channels
+    assert r[0, 0].abs().flatten().topk(2).values[1] < 0.6       # elsewhere: no match
+    best = divmod(int(r[0, 2].argmax()), 3)
+    assert best == (2, 0) and r[0, 2, 2, 0].item() > 0.95         # undone by sampling the target at d / 1.05
+    cf = CorrelationFeatures(11, 369, (-1.5, 0.0, 0.5, 2.0), (0.93, 1.0, 1.08))
+    torch.testing.assert_close(cf.forward_gather(x * 3.0), cf.forward_dense(x * 3.0), atol=1e-5, rtol=0)  # ONNX path
+
+
+def test_correlation_peak_known_answers():
+    from src.models.lgprnet import CorrelationPeak
+
+    w = torch.arange(9.0)[:, None, None]
+    sh = torch.linspace(-2.0, 2.0, 9)[None, :, None]
+    r = torch.exp(-0.5 * ((w - 3.3) / 0.8) ** 2 - 0.5 * ((sh - 0.7) / 0.6) ** 2).expand(9, 9, 3).clone()
+    r[:, :, 2] *= 0.5                        # stretch 1 of 3 holds the best correlations
+    r[:, :, 0] *= 0.25
+    peak = CorrelationPeak(tuple(torch.linspace(-2.0, 2.0, 9).tolist()), 11, 9, 3)(r[None])
+    lon, lat, stretch, best, mean = peak[0].tolist()
+    assert lon == pytest.approx(3.3 / 8, abs=1e-4)           # sub-frame: exact for a Gaussian peak
+    assert lat == pytest.approx(0.5 + 0.7 / 11, abs=1e-4)    # 0.7 channels = 0.7 / 11 of the array
+    assert stretch == pytest.approx(0.5) and best == pytest.approx(float(r.max()))
+    assert mean == pytest.approx(float(r.mean()))

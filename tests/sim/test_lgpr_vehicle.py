@@ -102,3 +102,22 @@ def test_recording_streams(routes):
     end = np.array([traj.x[-1] - traj.x[0], traj.y[-1] - traj.y[0]])
     end_local = np.array([c * end[0] + s * end[1], -s * end[0] + c * end[1]])
     assert np.linalg.norm(rec.odom[-1, 1:3] - end_local) < 0.05 * traj.length_m
+
+
+def test_lgpr_gps_error_process():
+    from src.sim.lgpr.vehicle import lgpr_gps_error
+
+    t = np.arange(0.0, 30.0, 1.0 / 126.0)
+    runs = [lgpr_gps_error(np.random.default_rng(k), t, 1.2, 40.0, 2.0) for k in range(300)]
+    e = np.stack(runs)                                           # (runs, N, 2)
+    r = np.linalg.norm(e, axis=-1)
+    assert r.max() < 2.0                                         # bounded by the receiver's class
+    assert 1.0 < np.sqrt(np.mean(r ** 2)) < 1.25                 # ~1.2 m horizontal RMS (slightly less: the bound)
+    assert abs(np.mean(e[..., 0])) < 0.1 and abs(np.mean(e[..., 1])) < 0.1
+    assert np.max(np.abs(np.diff(e, axis=1))) < 0.01             # smooth at 126 Hz
+    # slowly varying: a run's error changes little over its ~20 s, but runs differ
+    assert np.median(np.ptp(r, axis=1)) < 0.8 and np.std(r[:, 0]) > 0.4
+    np.testing.assert_array_equal(runs[3], lgpr_gps_error(np.random.default_rng(3), t, 1.2, 40.0, 2.0))  # seeded
+    assert np.all(lgpr_gps_error(np.random.default_rng(0), t, 0.0, 40.0, 2.0) == 0.0)
+    with pytest.raises(ValueError, match="lgpr_gps_error_max_m"):
+        lgpr_gps_error(np.random.default_rng(0), t, 1.2, 40.0, 0.0)

@@ -11,7 +11,8 @@ body roll and pitch from the accelerations plus suspension vibration and heave.
 - gps.csv: RTK-INS truth at 100 Hz, pose of the vehicle origin (the INS reports at the vehicle
   reference), ~2 cm slowly varying error, vehicle-frame velocity and body rates;
 - LGPR frame times at 126 Hz, and the LGPR unit's own (uncorrected) GPS fix of the array centre
-  with metre-level, slowly varying error (5.4.2, 6.5.3) -> lgpr_gps columns;
+  with metre-level, slowly varying, bounded error (5.4.2, 5.7.1, 6.5.3; ``lgpr_gps_error``)
+  -> lgpr_gps columns. It is a GPS, so nothing about it depends on the weather;
 - encoder.csv: left/right rear wheel total distance with per-wheel scale error and resolution;
 - imu.csv: specific force and body rates with per-run bias and noise, orientation quaternion
   (INS with magnetometer: absolute yaw, 5.4.3) with a small slow heading error;
@@ -77,6 +78,7 @@ class SensorParams:
     rate_noise_rps: float = 0.001
     lgpr_gps_error_m: float = 1.2
     lgpr_gps_error_tau_s: float = 40.0
+    lgpr_gps_error_max_m: float = 2.0
     lgpr_gps_yaw_error_rad: float = 0.02
     encoder_scale_error: float = 0.004
     encoder_resolution_m: float = 0.01
@@ -144,6 +146,27 @@ def _slow_error(rng: np.random.Generator, t: np.ndarray, sigma: float, tau: floa
     if t.size < 2:
         return sigma * rng.standard_normal(t.size)
     return sigma * _smooth_noise(rng, t.size, 0.5 * tau / (t[1] - t[0]))
+
+
+def lgpr_gps_error(rng: np.random.Generator, t: np.ndarray, rms_m: float, tau_s: float, max_m: float) -> np.ndarray:
+    """Horizontal error (N, 2) of the LGPR unit's uncorrected GPS at uniformly spaced times ``t``.
+
+    An uncorrected single-frequency fix wanders slowly (atmospheric delay, ephemeris and multipath
+    errors decorrelate over tens of seconds to minutes), so each axis is a smooth Gaussian process
+    with correlation time ~``tau_s``; ``rms_m`` is the horizontal (2-D) RMS, i.e. each axis has
+    std ``rms_m / sqrt(2)``. A receiver's position never wanders arbitrarily far from the truth
+    (its tail is set by its accuracy class), so the radius r is softly saturated at ``max_m``:
+    r' = r / (1 + (r / max_m)^4)^(1/4), which is ~r well below ``max_m``, smooth, monotone and
+    always < ``max_m``.
+    """
+    if rms_m <= 0.0:
+        return np.zeros((t.size, 2))
+    if max_m <= 0.0:
+        raise ValueError(f"sensors.lgpr_gps_error_max_m: {max_m}, expected > 0 (metres)")
+    axis = rms_m / np.sqrt(2.0)
+    e = np.stack([_slow_error(rng, t, axis, tau_s), _slow_error(rng, t, axis, tau_s)], axis=1)
+    r = np.linalg.norm(e, axis=1, keepdims=True)
+    return e / (1.0 + (r / max_m) ** 4) ** 0.25
 
 
 def lane_offsets(s: np.ndarray, lane: str, params: VehicleParams, rng: np.random.Generator) -> np.ndarray:
@@ -273,9 +296,10 @@ def record(traj: Trajectory, route: Route, road_type: str, t0: float, lgpr_offse
     pose = traj.at(tl, ("x", "y", "yaw", "roll", "pitch", "heave"))
     cx = pose["x"] - lgpr_offset_m * np.cos(pose["yaw"])
     cy = pose["y"] - lgpr_offset_m * np.sin(pose["yaw"])
+    gps_err = lgpr_gps_error(rng, tl, p.lgpr_gps_error_m, p.lgpr_gps_error_tau_s, p.lgpr_gps_error_max_m)
     lgpr_gps = np.column_stack([
-        cx + _slow_error(rng, tl, p.lgpr_gps_error_m, p.lgpr_gps_error_tau_s),
-        cy + _slow_error(rng, tl, p.lgpr_gps_error_m, p.lgpr_gps_error_tau_s),
+        cx + gps_err[:, 0],
+        cy + gps_err[:, 1],
         wrap_to_pi(pose["yaw"] + _slow_error(rng, tl, p.lgpr_gps_yaw_error_rad, p.lgpr_gps_error_tau_s / 2)),
     ])
     # --- wheel encoders ---------------------------------------------------------------------
