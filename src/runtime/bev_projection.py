@@ -1,0 +1,267 @@
+"""BEV projection on the car: accumulate painted lidar scans and grid them around the vehicle (thesis 4.3.2).
+
+"We first accumulate a set of N consecutive pointclouds P_{t-N} .. P_t in the vehicle frame ...
+Each point is then painted with RGB values by projecting the point into the image frame. Next,
+each of the colored pointclouds ... are projected into the current vehicle frame. Although each
+frame requires N - 1 transformations, each pointcloud need only be painted once." Then the
+accumulated cloud is gridded with mean intensity, minimum height and median colour, at several
+resolutions, each cell taking the finest resolution that has data.
+
+* ``BevAccumulator`` is that loop: ``add`` paints a scan once on arrival and stores it in the
+  world (odometry) frame relative to its first pose (float32 keeps 0.1 mm at 1 km), keeping the
+  last ``n_scans``; ``project`` maps every stored scan into the current vehicle frame and grids it.
+  Each stored scan is sorted into tiles of its own heading frame (strips across the heading,
+  lateral tiles one coarsest cell wide within a strip): ``project`` reads only the tiles that can
+  reach the grid (far-behind or far-aside points of old scans are skipped without being touched),
+  and consecutive points fall into the same few cells, which keeps the scatter passes in cache.
+* ``project_bev`` is the functional form: clouds each with their transform to the current frame.
+* ``BevFrame`` holds channels (5, H, W) {intensity mean, height min, R, G, B median} with NaN where
+  no data, the resolution used per cell and ``valid_fraction``.
+
+The grid, camera and aggregation parts live in ``bev_grid``, ``bev_camera`` and ``bev_aggregate``
+(which says why it is hand-written and how it reaches the rate). numpy + OpenCV only.
+Bad input: empty or all-NaN clouds give an all-NaN frame with ``valid_fraction == 0``; NaN points
+are dropped; wrong shapes raise ValueError naming the argument.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from src.runtime.bev_aggregate import COLOUR_BINS, Piece, accumulate, colour_to_bins, combine_levels
+from src.runtime.bev_camera import CameraModel, PaintedCloud, paint_points
+from src.runtime.bev_grid import BevGridSpec, cell_centers, grid_affine, invert_pose, pose_matrix
+
+__all__ = ["BevAccumulator", "BevFrame", "BevGridSpec", "CameraModel", "CHANNELS", "PaintedCloud",
+           "cell_centers", "paint_points", "pose_matrix", "project_bev"]
+
+CHANNELS = ("intensity", "height", "red", "green", "blue")
+N_SCANS = 40   # thesis 4.4.1: "an accumulated lidar pointcloud ... over a four second interval", 10 Hz frames
+
+
+@dataclass
+class BevFrame:
+    channels: np.ndarray            # (5, H, W) float32: intensity mean, height min, R, G, B median (0..255); NaN none
+    resolution: np.ndarray          # (H, W) float32 metres of the level intensity/height came from; NaN none
+    colour_resolution: np.ndarray   # (H, W) float32 metres of the level R, G, B came from; NaN none
+    spec: BevGridSpec
+    count: np.ndarray               # (H, W) int32 lidar points per finest cell
+    n_points: int                   # points that fell inside the grid
+    n_read: int = 0                 # points binned (inside the grid or on its border) after slice culling
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(H, W) cells with lidar data at some resolution."""
+        return np.isfinite(self.resolution)
+
+    @property
+    def valid_fraction(self) -> float:
+        return float(self.valid.mean())
+
+
+def _frame(pieces: list[Piece], spec: BevGridSpec, bins: int) -> BevFrame:
+    stats = accumulate(pieces, spec, bins)
+    channels, res, cres = combine_levels(stats, spec, bins)
+    return BevFrame(channels, res, cres, spec, stats.count.astype(np.int32), stats.n_points,
+                    sum(len(p.points) for p in pieces))
+
+
+def _points(points, name: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float32)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"{name}: points have shape {p.shape}, expected (N, 3) x, y, z in metres")
+    return p
+
+
+def _intensity(intensity, n: int, name: str) -> np.ndarray:
+    i = np.asarray(intensity, dtype=np.float64).reshape(-1) if np.ndim(intensity) else None
+    if i is None or i.shape != (n,):
+        raise ValueError(f"{name}: intensity has shape {np.shape(intensity)}, expected ({n},) for {n} points")
+    return i
+
+
+def _rgb(rgb, n: int, name: str) -> np.ndarray:
+    c = np.asarray(rgb, dtype=np.float32)
+    if c.shape != (n, 3):
+        raise ValueError(f"{name}: rgb has shape {c.shape}, expected ({n}, 3) colour in 0..255 (NaN = unseen)")
+    return c
+
+
+def project_bev(clouds, rgb=None, spec: BevGridSpec | None = None, colour_bins: int = COLOUR_BINS) -> BevFrame:
+    """Grid clouds [(points (N, 3), intensity (N,), T_current_scan (4, 4) or SE(2))] into the current
+    vehicle frame; ``rgb`` optional list of (N, 3) colours (0..255, NaN unseen), one per cloud."""
+    spec = spec or BevGridSpec()
+    if not 1 <= int(colour_bins) <= 255:
+        raise ValueError(f"project_bev: colour_bins={colour_bins!r}, expected 1..255")
+    if rgb is not None and len(rgb) != len(clouds):
+        raise ValueError(f"project_bev: rgb has {len(rgb)} entries for {len(clouds)} clouds; expected one per cloud")
+    pieces = []
+    for k, cloud in enumerate(clouds):
+        if not isinstance(cloud, (tuple, list)) or len(cloud) != 3:
+            raise ValueError(f"clouds[{k}]: expected (points (N, 3), intensity (N,), T_current_scan (4, 4))")
+        pts = _points(cloud[0], f"clouds[{k}]")
+        inten = _intensity(cloud[1], len(pts), f"clouds[{k}]")
+        t = pose_matrix(cloud[2], f"clouds[{k}] T_current_scan")
+        colour = None if rgb is None or rgb[k] is None else _rgb(rgb[k], len(pts), f"rgb[{k}]")
+        keep = np.isfinite(pts).all(axis=1) & np.isfinite(inten)
+        if not keep.all():
+            pts, inten = pts[keep], inten[keep]
+            colour = None if colour is None else colour[keep]
+        cb = None if colour is None else colour_to_bins(colour, colour_bins)
+        pieces.append(Piece(np.ascontiguousarray(pts), grid_affine(spec, t), inten, cb))
+    return _frame(pieces, spec, colour_bins)
+
+
+@dataclass
+class _Stored:
+    points: np.ndarray        # (n, 3) float32 world frame minus the accumulator origin, sorted by `tile`
+    intensity: np.ndarray     # (n,) float64
+    colour_bins: np.ndarray | None   # (3, n) uint8
+    axis: np.ndarray          # (2,) unit heading of the scan in the world frame
+    tile: np.ndarray          # (n,) int64 sorted: strip * 2**32 + lateral tile + 2**31
+    z_range: tuple            # (min, max) world z of the points
+
+
+_LATERAL_OFFSET = 2 ** 31
+
+
+def _lateral_extent(poly: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Lateral (second coordinate) min / max of the convex hull of ``poly`` (k, 2) points inside each
+    strip lo <= along < hi; NaN where the hull misses the strip. Uses every segment between two points,
+    which contains the hull's edges, and the points themselves."""
+    i, j = np.triu_indices(len(poly), 1)
+    p, q = poly[i], poly[j]
+    out_lo = np.full(len(lo), np.inf)
+    out_hi = np.full(len(lo), -np.inf)
+    for bound in (lo, hi):
+        da = q[:, 0] - p[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (bound[:, None] - p[None, :, 0]) / da[None, :]
+            ok = (t >= 0) & (t <= 1) & np.isfinite(t)
+            lat = p[None, :, 1] + t * (q[:, 1] - p[:, 1])[None, :]
+        out_lo = np.minimum(out_lo, np.where(ok, lat, np.inf).min(axis=1))
+        out_hi = np.maximum(out_hi, np.where(ok, lat, -np.inf).max(axis=1))
+    inside = (poly[None, :, 0] >= lo[:, None]) & (poly[None, :, 0] < hi[:, None])
+    out_lo = np.minimum(out_lo, np.where(inside, poly[None, :, 1], np.inf).min(axis=1))
+    out_hi = np.maximum(out_hi, np.where(inside, poly[None, :, 1], -np.inf).max(axis=1))
+    miss = ~np.isfinite(out_lo)
+    return np.where(miss, np.nan, out_lo), np.where(miss, np.nan, out_hi)
+
+
+class BevAccumulator:
+    """Keep the last ``n_scans`` painted scans; ``project`` grids them in the current vehicle frame."""
+
+    def __init__(self, spec: BevGridSpec | None = None, n_scans: int = N_SCANS, colour_bins: int = COLOUR_BINS):
+        if int(n_scans) != n_scans or n_scans < 1:
+            raise ValueError(f"BevAccumulator: n_scans={n_scans!r}, expected an integer >= 1")
+        if not 1 <= int(colour_bins) <= 255:
+            raise ValueError(f"BevAccumulator: colour_bins={colour_bins!r}, expected 1..255")
+        self.spec = spec or BevGridSpec()
+        self.colour_bins = int(colour_bins)
+        self.scans: deque[_Stored] = deque(maxlen=int(n_scans))
+        self.origin: np.ndarray | None = None    # world xyz subtracted from stored points
+        self.tile_width = self.spec.resolutions[-1]       # ours: lateral tiles one coarsest cell wide
+        self.strip = 8 * self.tile_width                  # ours: 6.4 m strips: ~12 ranges per scan
+
+    def __len__(self) -> int:
+        return len(self.scans)
+
+    def clear(self) -> None:
+        self.scans.clear()
+        self.origin = None
+
+    def add(self, points_vehicle, intensity, T_world_vehicle, images=None, rgb=None) -> PaintedCloud:
+        """Paint (from ``images`` [(RGB image, CameraModel)], or take ``rgb``) and store one scan.
+        Returns the painted scan in the vehicle frame (NaN points dropped)."""
+        pts = _points(points_vehicle, "BevAccumulator.add points_vehicle")
+        inten = _intensity(intensity, len(pts), "BevAccumulator.add")
+        t = pose_matrix(T_world_vehicle, "BevAccumulator.add T_world_vehicle")
+        if rgb is not None:
+            rgb = _rgb(rgb, len(pts), "BevAccumulator.add")
+        keep = np.isfinite(pts).all(axis=1) & np.isfinite(inten)
+        pts, inten = pts[keep], inten[keep]
+        if rgb is not None:
+            rgb = rgb[keep]
+        elif images:
+            rgb = paint_points(pts, images)
+        painted = PaintedCloud(pts, inten, rgb)
+        if self.origin is None:
+            self.origin = t[:3, 3].copy()
+        t_rel = t.copy()
+        t_rel[:3, 3] -= self.origin
+        world = pts.astype(np.float64) @ t_rel[:3, :3].T + t_rel[:3, 3]
+        axis = t_rel[:2, 0] / max(np.linalg.norm(t_rel[:2, 0]), 1e-12)
+        along = world[:, :2] @ axis
+        lateral = world[:, :2] @ np.array([-axis[1], axis[0]])
+        tile = (np.floor(along / self.strip).astype(np.int64) << 32) + \
+            (np.floor(lateral / self.tile_width).astype(np.int64) + _LATERAL_OFFSET)
+        order = np.argsort(tile, kind="stable")
+        cb = None if rgb is None else colour_to_bins(rgb[order], self.colour_bins)
+        z = world[:, 2]
+        self.scans.append(_Stored(np.ascontiguousarray(world[order], dtype=np.float32), inten[order], cb, axis,
+                                  tile[order], (float(z.min()), float(z.max())) if len(z) else (0.0, 0.0)))
+        return painted
+
+    def _ranges(self, s: _Stored, t_world_now: np.ndarray) -> list[tuple[int, int]]:
+        """Index ranges of the scan's tiles that the grid can reach. The grid's corners at the scan's
+        lowest and highest z, mapped to the world and into the scan's (along, lateral) axes, span a
+        convex polygon holding every point that can land in the grid; per strip of it, the lateral
+        tiles it covers form one contiguous run of the sorted points."""
+        sp = self.spec
+        m = sp.resolutions[-1]
+        cx = np.array([sp.forward + m, sp.forward + m, -sp.back - m, -sp.back - m])
+        cy = np.array([sp.left + m, -sp.right - m, sp.left + m, -sp.right - m])
+        rot, tr = t_world_now[:3, :3], t_world_now[:3, 3]
+        corners = []
+        for zw in s.z_range:
+            # world z of a grid corner is free (points at any height map onto it): choose the
+            # vehicle-frame height h that puts the corner at world height zw
+            h = (zw - tr[2] - rot[2, 0] * cx - rot[2, 1] * cy) / rot[2, 2] if abs(rot[2, 2]) > 1e-6 else 0 * cx
+            corners.append((rot @ np.stack([cx, cy, h]) + tr[:, None])[:2].T)
+        xy = np.concatenate(corners)
+        poly = np.stack([xy @ s.axis, xy @ np.array([-s.axis[1], s.axis[0]])], axis=1)
+        strips = np.arange(np.floor(poly[:, 0].min() / self.strip), np.floor(poly[:, 0].max() / self.strip) + 1)
+        lat_lo, lat_hi = _lateral_extent(poly, strips * self.strip, (strips + 1) * self.strip)
+        ok = np.isfinite(lat_lo)
+        strips, lat_lo, lat_hi = strips[ok].astype(np.int64), lat_lo[ok], lat_hi[ok]
+        first = (strips << 32) + np.floor(lat_lo / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
+        last = (strips << 32) + np.floor(lat_hi / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
+        starts = np.searchsorted(s.tile, first, "left")
+        stops = np.searchsorted(s.tile, last, "right")
+        ranges: list[tuple[int, int]] = []
+        for a, b in zip(starts.tolist(), stops.tolist()):
+            if b <= a:
+                continue
+            if ranges and ranges[-1][1] == a:
+                ranges[-1] = (ranges[-1][0], b)
+            else:
+                ranges.append((a, b))
+        return ranges
+
+    def project(self, T_world_vehicle_now) -> BevFrame:
+        """Grid all stored scans in the vehicle frame at pose ``T_world_vehicle_now``."""
+        t = pose_matrix(T_world_vehicle_now, "BevAccumulator.project T_world_vehicle_now")
+        if self.origin is None:
+            return _frame([], self.spec, self.colour_bins)
+        t_rel = t.copy()
+        t_rel[:3, 3] -= self.origin
+        affine = grid_affine(self.spec, invert_pose(t_rel))
+        pieces = []
+        for s in self.scans:
+            ranges = self._ranges(s, t_rel)
+            if not ranges:
+                continue
+            if len(ranges) == 1:
+                (a, b), = ranges
+                pieces.append(Piece(s.points[a:b], affine, s.intensity[a:b],
+                                    None if s.colour_bins is None else s.colour_bins[:, a:b]))
+                continue
+            # one gathered copy per scan is cheaper than one aggregation pass per range
+            pieces.append(Piece(np.concatenate([s.points[a:b] for a, b in ranges]), affine,
+                                np.concatenate([s.intensity[a:b] for a, b in ranges]),
+                                None if s.colour_bins is None else
+                                np.concatenate([s.colour_bins[:, a:b] for a, b in ranges], axis=1)))
+        return _frame(pieces, self.spec, self.colour_bins)

@@ -1,0 +1,304 @@
+"""BEV projection (thesis 4.3.2): painting, grid convention, mean/min/median per cell, multi-resolution
+choice, accumulation across poses, a real SemanticKITTI scan, and bad input."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from src.runtime.bev_aggregate import COLOUR_BINS
+from src.runtime.bev_projection import (BevAccumulator, BevGridSpec, CameraModel, cell_centers, paint_points,
+                                        pose_matrix, project_bev)
+
+ROOT = Path(__file__).resolve().parents[2]
+REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
+
+# camera axes (x right, y down, z forward) in the vehicle frame (x forward, y left, z up)
+R_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def camera(yaw: float = 0.0, fx: float = 100.0, name: str = "cam") -> CameraModel:
+    t = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    t[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ R_FORWARD
+    t[:3, 3] = (1.0, 0.0, 1.5)
+    return CameraModel(np.array([[fx, 0, 50.0], [0, fx, 40.0], [0, 0, 1]]), t, 100, 80, name=name)
+
+
+def rgb_image(seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (80, 100, 3), dtype=np.uint8)
+
+
+def test_painting_a_point_takes_the_pixel_it_projects_to():
+    cam, img = camera(), rgb_image()
+    # vehicle (11, -1, 1) -> camera (x=1, y=0.5, z=10) -> pixel u = 50 + 10, v = 40 + 5
+    pts = np.array([[11.0, -1.0, 1.0], [11.0, 0.0, 1.5], [-5.0, 0.0, 1.5], [1.5, 30.0, 1.5]])
+    rgb = paint_points(pts, [(img, cam)])
+    assert rgb.dtype == np.float32 and rgb.shape == (4, 3)
+    np.testing.assert_array_equal(rgb[0], img[45, 60])
+    np.testing.assert_array_equal(rgb[1], img[40, 50])       # on the optical axis: the principal point
+    assert np.isnan(rgb[2]).all() and np.isnan(rgb[3]).all()  # behind the camera; outside the image
+
+
+def test_painting_prefers_the_most_central_camera():
+    a, b = camera(0.0, name="front"), camera(np.deg2rad(20), name="front-left")
+    ia, ib = np.zeros((80, 100, 3), np.uint8), np.full((80, 100, 3), 255, np.uint8)
+    pts = np.array([[21.0, 0.5, 1.5],                        # near a's axis
+                    [1.0 + 20 * np.cos(np.deg2rad(20)), 20 * np.sin(np.deg2rad(20)), 1.5]])   # on b's axis
+    rgb = paint_points(pts, [(ia, a), (ib, b)])
+    np.testing.assert_array_equal(rgb[0], 0)
+    np.testing.assert_array_equal(rgb[1], 255)
+
+
+def test_camera_distortion_is_applied():
+    cam = camera()
+    bent = CameraModel(cam.K, cam.T_vehicle_camera, 100, 80, distortion=[0.5, 0, 0, 0])
+    p = np.array([[11.0, -2.0, 1.5]])                         # x_n = 0.2, r^2 = 0.04 -> x_d = 0.2 * 1.02
+    (u, v), = bent.project(p)[0]
+    assert u == pytest.approx(50 + 100 * 0.2 * 1.02) and v == pytest.approx(40)
+
+
+def test_the_accumulator_paints_each_scan_once_on_arrival():
+    cam = camera()
+    img = np.zeros((80, 100, 3), np.uint8)
+    img[:] = (10, 200, 30)
+    acc = BevAccumulator(BevGridSpec.square(12.8), n_scans=2)
+    pts = np.array([[5.05, 0.3, 0.0], [-4.0, 0.3, 0.0]])         # ahead of the camera; behind it
+    painted = acc.add(pts, [1.0, 2.0], (0.0, 0.0, 0.0), images=[(img, cam)])
+    np.testing.assert_array_equal(painted.rgb[0], (10, 200, 30))
+    assert np.isnan(painted.rgb[1]).all() and painted.seen.tolist() == [True, False]
+    img[:] = 0                                                   # later images do not repaint stored scans
+    frame = acc.project((1.0, 0.0, 0.0))                         # the car moved 1 m forward
+    r, c = np.argwhere(frame.count[:, :] > 0)[0]
+    np.testing.assert_allclose(cell_centers(frame.spec)[r, c], (4.1, 0.3), atol=0.1 + 1e-9)
+    assert np.all(np.abs(frame.channels[2:, r, c] - (10, 200, 30)) < 256 / COLOUR_BINS)
+    r2, c2 = np.argwhere(frame.count > 0)[1]
+    assert np.isnan(frame.channels[2:, r2, c2]).all() and frame.channels[0, r2, c2] == 2.0
+
+
+def test_a_point_ten_metres_ahead_lands_in_the_upper_half_centre_column():
+    spec = BevGridSpec()
+    frame = project_bev([(np.array([[10.05, 0.1, -1.5]]), np.array([7.0]), np.eye(4))], spec=spec)
+    assert spec.shape == (256, 256)
+    r, c = np.argwhere(frame.count > 0)[0]
+    assert (r, c) == (77, 127) and r < spec.shape[0] // 2
+    np.testing.assert_allclose(cell_centers(spec)[r, c], (10.1, 0.1), atol=1e-9)
+    assert frame.resolution[r, c] == pytest.approx(0.2)
+    assert frame.channels[0, r, c] == 7.0 and frame.channels[1, r, c] == pytest.approx(-1.5)
+    assert frame.n_points == 1
+
+
+def test_cell_centers_follow_rep103_row0_forward_col0_left():
+    spec = BevGridSpec(forward=30.0, back=10.0, left=4.0, right=6.0, resolutions=(0.5, 1.0))
+    cc = cell_centers(spec)
+    assert cc.shape == (80, 20, 2)
+    np.testing.assert_allclose(cc[0, 0], (29.75, 3.75))
+    np.testing.assert_allclose(cc[-1, -1], (-9.75, -5.75))
+
+
+def test_cell_centers_match_the_hd_map_label_rasterizer():
+    hd_raster = pytest.importorskip("src.data.maps.hd_raster")
+    spec = BevGridSpec.square(12.8, (0.2, 0.4))
+    np.testing.assert_allclose(cell_centers(spec), hd_raster.grid_coordinates((0.0, 0.0), 0.0, spec.shape, 0.2),
+                               atol=1e-9)
+
+
+def _reference_cells(pts, spec):
+    r = np.floor((spec.forward - pts[:, 0]) / spec.resolution).astype(int)
+    c = np.floor((spec.left - pts[:, 1]) / spec.resolution).astype(int)
+    return r, c
+
+
+def test_mean_min_median_per_cell_match_numpy():
+    rng = np.random.default_rng(1)
+    spec = BevGridSpec(2.0, 2.0, 2.0, 2.0, (0.5,))
+    n = 3000
+    pts = np.c_[rng.uniform(-2.4, 2.4, (n, 2)), rng.normal(0, 1, n)]
+    # keep points off the cell borders: float32 rounding must not decide the cell
+    frac = np.abs(((pts[:, :2] + 2.0) / 0.5) % 1.0 - 0.5)
+    pts = pts[(frac < 0.49).all(axis=1)]
+    n = len(pts)
+    inten = rng.uniform(0, 100, n)
+    rgb = rng.integers(0, 256, (n, 3)).astype(np.float32)
+    rgb[rng.random(n) < 0.2] = np.nan
+    frame = project_bev([(pts, inten, np.eye(4))], [rgb], spec)
+    r, c = _reference_cells(pts, spec)
+    inside = (r >= 0) & (r < 8) & (c >= 0) & (c < 8)
+    assert frame.n_points == inside.sum()
+    width = 256 / COLOUR_BINS
+    checked_median = 0
+    for i in range(8):
+        for j in range(8):
+            sel = inside & (r == i) & (c == j)
+            assert frame.count[i, j] == sel.sum()
+            assert frame.channels[0, i, j] == pytest.approx(inten[sel].mean(), rel=1e-5)
+            assert frame.channels[1, i, j] == pytest.approx(pts[sel, 2].min(), abs=1e-5)
+            col = rgb[sel]
+            col = col[np.isfinite(col[:, 0])]
+            assert frame.colour_resolution[i, j] == pytest.approx(0.5)
+            for k in range(3):
+                v = np.sort(col[:, k])
+                lower = v[(len(v) - 1) // 2]
+                est = frame.channels[2 + k, i, j]
+                assert abs(est - lower) < width
+                if len(v) % 2:
+                    assert abs(est - np.median(v)) < width
+                checked_median += 1
+    assert checked_median == 8 * 8 * 3
+
+
+def test_a_cell_empty_at_fine_resolution_takes_the_coarser_value():
+    spec = BevGridSpec(0.8, 0.8, 0.8, 0.8, (0.2, 0.4, 0.8))    # 8 x 8 fine cells, 2 x 2 at 0.8 m
+    # two points in fine cell (0, 0) = x in (0.6, 0.8], y in (0.6, 0.8]; nothing else in its 0.4 m block
+    pts = np.array([[0.7, 0.7, 0.3], [0.75, 0.65, 0.1],
+                    [-0.5, -0.5, 2.0]])                          # fine cell (6, 6)
+    inten = np.array([1.0, 3.0, 10.0])
+    rgb = np.array([[np.nan] * 3, [np.nan] * 3, [80.0, 80.0, 80.0]])
+    frame = project_bev([(pts, inten, np.eye(4))], [rgb], spec)
+    res, ch = frame.resolution, frame.channels
+    assert res[0, 0] == pytest.approx(0.2) and ch[0, 0, 0] == 2.0 and ch[1, 0, 0] == pytest.approx(0.1)
+    for cell in ((0, 1), (1, 0), (1, 1)):                       # same 0.4 m block, empty at 0.2 m
+        assert res[cell] == pytest.approx(0.4) and ch[0][cell] == 2.0
+    for cell in ((0, 2), (3, 3), (2, 0)):                       # same 0.8 m block, other 0.4 m blocks
+        assert res[cell] == pytest.approx(0.8) and ch[0][cell] == 2.0 and ch[1][cell] == pytest.approx(0.1)
+    assert np.isnan(res[0, 5]) and np.isnan(ch[:, 0, 5]).all()  # 0.8 m block with no point
+    assert res[6, 6] == pytest.approx(0.2) and ch[0, 6, 6] == 10.0
+    # colour is its own choice: none in the (0, 0) block, the (6, 6) point's colour in its own block
+    assert np.isnan(frame.colour_resolution[0, 0]) and np.isnan(ch[2, 0, 0])
+    assert frame.colour_resolution[6, 6] == pytest.approx(0.2)
+    assert frame.colour_resolution[7, 7] == pytest.approx(0.4)
+    assert frame.colour_resolution[4, 4] == pytest.approx(0.8)
+    assert abs(ch[2, 6, 6] - 80) < 256 / COLOUR_BINS
+    assert frame.valid_fraction == pytest.approx(32 / 64)
+
+
+def test_clouds_without_colour_count_for_lidar_but_not_for_colour():
+    spec = BevGridSpec(0.8, 0.8, 0.8, 0.8, (0.2, 0.4))
+    plain = (np.array([[0.7, 0.7, 0.0], [0.7, 0.7, 0.2]]), [1.0, 1.0], np.eye(4))     # fine cell (0, 0)
+    painted = (np.array([[0.5, 0.5, 0.0]]), [5.0], np.eye(4))                         # fine cell (1, 1)
+    frame = project_bev([plain, painted], [None, np.array([[200.0, 100.0, 0.0]])], spec)
+    assert frame.count[0, 0] == 2 and frame.resolution[0, 0] == pytest.approx(0.2)
+    assert frame.colour_resolution[0, 0] == pytest.approx(0.4) and frame.colour_resolution[1, 1] == pytest.approx(0.2)
+    np.testing.assert_allclose(frame.channels[2:, 0, 0], frame.channels[2:, 1, 1])
+    assert abs(frame.channels[2, 1, 1] - 200) < 8 and abs(frame.channels[4, 1, 1] - 0) < 8
+
+
+def _static_world(rng, n):
+    return np.c_[rng.uniform(-40, 40, (n, 2)), rng.normal(-1.5, 0.3, n)]
+
+
+def _to_vehicle(world, t_world_vehicle):
+    inv = np.linalg.inv(t_world_vehicle)
+    return world @ inv[:3, :3].T + inv[:3, 3]
+
+
+def test_a_static_point_seen_from_two_poses_lands_in_the_same_cell():
+    spec = BevGridSpec()
+    world = np.array([[105.03, 203.07, 0.2]])
+    poses = [pose_matrix((100.0, 200.0, 0.3)), pose_matrix((102.0, 201.5, 0.5))]
+    acc = BevAccumulator(spec, n_scans=4)
+    for t in poses:
+        acc.add(_to_vehicle(world, t), [1.0], t)
+    frame = acc.project(poses[-1])
+    expected = project_bev([(_to_vehicle(world, poses[-1]), [1.0], np.eye(4))], spec=spec)
+    assert frame.count.sum() == 2
+    np.testing.assert_array_equal(np.argwhere(frame.count), np.argwhere(expected.count))
+    assert frame.count[tuple(np.argwhere(frame.count)[0])] == 2
+
+
+def test_accumulator_equals_the_functional_form_and_keeps_n_scans():
+    rng = np.random.default_rng(3)
+    spec = BevGridSpec(12.8, 12.8, 12.8, 12.8, (0.2, 0.4, 0.8))
+    world = _static_world(rng, 60000)
+    acc = BevAccumulator(spec, n_scans=3)
+    clouds, rgbs, poses = [], [], []
+    for k in range(5):
+        t = pose_matrix((3.0 * k, 0.5 * k, 0.2 * k, 0.05 * k))
+        tilt = np.eye(4)
+        tilt[:3, :3] = np.array([[1, 0, 0], [0, np.cos(0.03), -np.sin(0.03)], [0, np.sin(0.03), np.cos(0.03)]])
+        t = t @ tilt                                            # a little roll: heights depend on x, y
+        pick = rng.choice(len(world), 20000, replace=False)
+        pts = _to_vehicle(world[pick], t)
+        inten = rng.uniform(0, 1, len(pick))
+        rgb = rng.integers(0, 256, (len(pick), 3)).astype(np.float32)
+        acc.add(pts, inten, t, rgb=rgb)
+        clouds.append((pts, inten, t))
+        rgbs.append(rgb)
+        poses.append(t)
+    assert len(acc) == 3
+    now = poses[-1]
+    frame = acc.project(now)
+    inv_now = np.linalg.inv(now)
+    ref = project_bev([(p, i, inv_now @ t) for p, i, t in clouds[-3:]], rgbs[-3:], spec)
+    assert ref.n_points > 0 and abs(frame.n_points - ref.n_points) <= 3
+    # float32 rounding differs between the two paths, so a point within ~1e-5 m of a cell border
+    # may change cell; the cells of such points are allowed to differ, nothing else
+    same = (frame.count == ref.count) & (frame.resolution == ref.resolution)
+    assert (~same & (ref.count > 0)).sum() <= 6
+    np.testing.assert_allclose(frame.channels[:, same], ref.channels[:, same], rtol=1e-4, atol=1e-4, equal_nan=True)
+
+
+def test_empty_and_all_nan_clouds_give_an_all_nan_frame():
+    spec = BevGridSpec.square(6.4)
+    for frame in (project_bev([], spec=spec),
+                  project_bev([(np.zeros((0, 3)), np.zeros(0), np.eye(4))], spec=spec),
+                  project_bev([(np.full((5, 3), np.nan), np.ones(5), np.eye(4))], [np.zeros((5, 3))], spec),
+                  BevAccumulator(spec).project((0, 0, 0))):
+        assert frame.valid_fraction == 0 and np.isnan(frame.channels).all() and frame.n_points == 0
+        assert frame.channels.shape == (5, 32, 32)
+    acc = BevAccumulator(spec)
+    acc.add(np.full((3, 3), np.nan), np.ones(3), (0, 0, 0))
+    assert acc.project((0, 0, 0)).valid_fraction == 0
+    acc.add(np.array([[100.0, 0.0, 0.0]]), [1.0], (0, 0, 0))    # far outside the grid
+    assert acc.project((0, 0, 0)).valid_fraction == 0
+
+
+def test_nan_points_are_dropped():
+    spec = BevGridSpec.square(6.4)
+    pts = np.array([[1.0, 1.0, 0.0], [np.nan, 0.0, 0.0], [1.05, 1.05, 2.0]])
+    frame = project_bev([(pts, [2.0, 5.0, np.nan], np.eye(4))], spec=spec)
+    clean = project_bev([(pts[:1], [2.0], np.eye(4))], spec=spec)
+    np.testing.assert_array_equal(frame.channels, clean.channels)
+
+
+def test_wrong_shapes_raise_naming_the_argument():
+    spec = BevGridSpec.square(6.4)
+    with pytest.raises(ValueError, match=r"clouds\[0\].*\(N, 3\)"):
+        project_bev([(np.zeros((4, 2)), np.zeros(4), np.eye(4))], spec=spec)
+    with pytest.raises(ValueError, match=r"clouds\[0\].*intensity.*\(4,\)"):
+        project_bev([(np.zeros((4, 3)), np.zeros(3), np.eye(4))], spec=spec)
+    with pytest.raises(ValueError, match="T_current_scan"):
+        project_bev([(np.zeros((4, 3)), np.zeros(4), np.eye(3))], spec=spec)
+    with pytest.raises(ValueError, match=r"rgb\[0\]"):
+        project_bev([(np.zeros((4, 3)), np.zeros(4), np.eye(4))], [np.zeros((4, 4))], spec)
+    with pytest.raises(ValueError, match="T_world_vehicle"):
+        BevAccumulator(spec).add(np.zeros((4, 3)), np.zeros(4), np.zeros(5))
+    with pytest.raises(ValueError, match="camera calibration of the wrong shape.*K"):
+        CameraModel(np.eye(3)[:, :2], np.eye(4), 10, 10)
+    with pytest.raises(ValueError, match="camera calibration of the wrong shape.*T_vehicle_camera"):
+        CameraModel(np.eye(3), np.eye(4)[:3], 10, 10)
+    with pytest.raises(ValueError, match=r"images\[0\].*\(80, 100, 3\)"):
+        paint_points(np.zeros((2, 3)), [(np.zeros((10, 10, 3), np.uint8), camera())])
+    with pytest.raises(ValueError, match="resolutions"):
+        BevGridSpec(resolutions=(0.2, 0.3))
+    with pytest.raises(ValueError, match="forward"):
+        BevGridSpec(forward=25.5)
+
+
+def test_real_semantickitti_scan_road_height_is_the_ground():
+    path = REAL / "lidar_semantickitti" / "000000.bin"
+    if not path.is_file():
+        pytest.skip(f"{path}: SemanticKITTI fixture not present")
+    scan = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
+    label = np.fromfile(path.with_suffix(".label"), dtype=np.uint32) & 0xFFFF
+    spec = BevGridSpec()
+    frame = project_bev([(scan[:, :3], scan[:, 3], np.eye(4))], spec=spec)
+    inside = (np.abs(scan[:, 0]) < 25.6) & (np.abs(scan[:, 1]) < 25.6)
+    assert frame.n_points == inside.sum()
+    assert 0.3 < frame.valid_fraction < 1.0
+    road = project_bev([(scan[label == 40, :3], scan[label == 40, 3], np.eye(4))], spec=spec)
+    cells = road.count > 0
+    # the Velodyne sits 1.73 m above the road on the KITTI car: the minimum height of road cells
+    assert np.median(frame.channels[1][cells]) == pytest.approx(-1.73, abs=0.15)
+    assert (frame.channels[1][cells] <= road.channels[1][cells] + 1e-6).all()
