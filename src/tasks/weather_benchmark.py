@@ -10,8 +10,10 @@ against the first clear map run of the same route, lane and direction.
 Errors are over all localized frames: a "no fix" frame carries what the localizer would coast on
 (both localizers: their constant-velocity prediction from the last fixes, or the unit's GPS once
 lost). The fix rate is reported beside. Ground truth is read
-only to score. Lateral/longitudinal are RMSEs (``benchmarks.localization_in_weather``); "mean" is
-the mean of the per-frame planar error norms (Table 5.1's "mean error").
+only to score. "mean" is the mean of the per-frame planar error norms (Table 5.1's "mean error");
+"lateral_mean" / "longitudinal_mean" the mean absolute error components across / along the lane
+(Table 5.1's lateral and longitudinal rows); "lateral" / "longitudinal" their RMSEs, the terms of
+Eq. 6.1 (``benchmarks.localization_in_weather``).
 
 Writes ``weather.json``, ``weather_table.md`` and figures to ``benchmark.output_dir``. Without an
 LGPRNet ONNX file (``benchmark.lgprnet_onnx`` null or missing) only the correlation localizer is
@@ -35,6 +37,11 @@ WEATHER_ORDER = ("clear", "snow", "rain")
 THESIS_MEAN = {"correlation": {"clear": 0.34, "snow": 0.39, "rain": 0.77},
                "lgprnet": {"clear": 0.32, "snow": 0.44, "rain": 0.47}}
 THESIS_SCORE = {"snow": 0.585, "rain": 0.595}
+# Table 5.1's lateral / longitudinal rows: mean absolute components of the error along the lane
+THESIS_LATERAL = {"correlation": {"clear": 0.26, "snow": 0.29, "rain": 0.40},
+                  "lgprnet": {"clear": 0.16, "snow": 0.26, "rain": 0.26}}
+THESIS_LONGITUDINAL = {"correlation": {"clear": 0.17, "snow": 0.21, "rain": 0.57},
+                       "lgprnet": {"clear": 0.24, "snow": 0.30, "rain": 0.33}}
 
 
 def _packed_root(cfg: DictConfig) -> Path:
@@ -59,8 +66,10 @@ def _metrics(t, est, gt_t, gt, ok) -> dict:
     """Table 5.1 metrics of one run's (N, 3) estimates against ground truth, all frames."""
     m = benchmarks.match_by_time(t, est, gt_t, gt)
     w = benchmarks.localization_in_weather(m.est, m.gt)
+    comp = benchmarks.pose_errors(m.est, m.gt)
     err = np.linalg.norm(m.est[:, :2] - m.gt[:, :2], axis=1)
     return {"mean": float(err.mean()), "lateral": w.t_lat, "longitudinal": w.t_long, "yaw_rmse": w.theta_rmse,
+            "lateral_mean": float(np.mean(np.abs(comp["lat"]))), "longitudinal_mean": float(np.mean(np.abs(comp["long"]))),
             "score": w.score, "fix_rate": float(np.mean(ok)), "n": w.n, "_err": err, "_gt": m.gt, "_est": m.est}
 
 
@@ -69,7 +78,9 @@ def _pool(rows: list[dict]) -> dict:
     n = np.array([r["n"] for r in rows], dtype=float)
     rms = lambda k: float(np.sqrt(np.sum(n * np.square([r[k] for r in rows])) / n.sum()))
     lat, lon, yaw = rms("lateral"), rms("longitudinal"), rms("yaw_rmse")
-    return {"mean": float(np.sum(n * [r["mean"] for r in rows]) / n.sum()), "lateral": lat, "longitudinal": lon,
+    avg = lambda k: float(np.sum(n * [r[k] for r in rows]) / n.sum())
+    return {"mean": avg("mean"), "lateral": lat, "longitudinal": lon,
+            "lateral_mean": avg("lateral_mean"), "longitudinal_mean": avg("longitudinal_mean"),
             "yaw_rmse": yaw, "score": benchmarks.weather_score(lat, lon, yaw),
             "fix_rate": float(np.sum(n * [r["fix_rate"] for r in rows]) / n.sum()), "n": int(n.sum()),
             "runs": [r["run_id"] for r in rows]}
@@ -197,7 +208,8 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
     result["settings"] = {"routes": list(b.routes), "every": int(b.every), "max_frames": corr_cfg["max_frames"],
                           "lgprnet_onnx": str(onnx) if onnx else None, "packed_dir": str(root),
                           "errors_over": "all localized frames (no-fix frames carry the coasting pose)"}
-    result["thesis"] = {"mean": THESIS_MEAN, "score": THESIS_SCORE}
+    result["thesis"] = {"mean": THESIS_MEAN, "lateral_mean": THESIS_LATERAL, "longitudinal_mean": THESIS_LONGITUDINAL,
+                        "score": THESIS_SCORE}
     result["timing_s"] = timing
     if window_pos:
         wp = np.asarray(window_pos)
@@ -220,23 +232,27 @@ def _table(res: dict, weathers) -> str:
     lines = ["# Localization in Weather (thesis Table 5.1)", "",
              (f"Ours: synthetic GROUNDED, routes {res['settings']['routes']}, frame stride {res['settings']['every']}; "
               "errors over all localized frames (no-fix frames carry the coasting pose). Thesis values in brackets."), "",
-             ("| method | weather | mean error (m) | lateral RMSE (m) | longitudinal RMSE (m) | yaw RMSE (rad) | "
-              "score s (Eq. 6.1) | fix rate | n |"),
-             "|---|---|---|---|---|---|---|---|---|"]
+             ("| method | weather | mean error (m) | lateral mean (m) | longitudinal mean (m) | lateral RMSE (m) | "
+              "longitudinal RMSE (m) | yaw RMSE (rad) | score s (Eq. 6.1) | fix rate | n |"),
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for method in ("correlation", "lgprnet"):
         if res.get(method) is None:
-            lines.append(f"| {method} | - | not evaluated: {res.get('lgprnet_reason', '')} | | | | | | |")
+            lines.append(f"| {method} | - | not evaluated: {res.get('lgprnet_reason', '')} | | | | | | | | |")
             continue
         for w in weathers:
             if w not in res[method]:
                 continue
             m = res[method][w]
             s_th = f" [{THESIS_SCORE[w]}]" if w in THESIS_SCORE else ""
-            lines.append(f"| {method} | {w} | {m['mean']:.3f} [{THESIS_MEAN[method][w]}] | {m['lateral']:.3f} | "
+            lines.append(f"| {method} | {w} | {m['mean']:.3f} [{THESIS_MEAN[method][w]}] | "
+                         f"{m['lateral_mean']:.3f} [{THESIS_LATERAL[method][w]}] | "
+                         f"{m['longitudinal_mean']:.3f} [{THESIS_LONGITUDINAL[method][w]}] | {m['lateral']:.3f} | "
                          f"{m['longitudinal']:.3f} | {m['yaw_rmse']:.4f} | {m['score']:.3f}{s_th} | "
                          f"{m['fix_rate']:.2f} | {m['n']} |")
     lines.append("")
-    lines.append("Thesis score anchors s_snow 0.585, s_rain 0.595 (method as in the thesis text).")
+    lines.append("Thesis score anchors s_snow 0.585, s_rain 0.595 (method as in the thesis text). Lateral/longitudinal "
+                 "mean: mean absolute error component across/along the lane (thesis Table 5.1's rows); RMSE: the "
+                 "components of Eq. 6.1.")
     return "\n".join(lines) + "\n"
 
 
