@@ -75,6 +75,10 @@ def run(cfg: DictConfig) -> dict:
         from src.models.road_segmentation_benchmark import run_benchmark
 
         return run_benchmark(cfg)
+    if cfg.benchmark.name == "bev_segmentation":  # MapLite 2.0 BEV segmenter on a held-out real HD map (Fig. 4-5)
+        from src.models.bev_segmentation_benchmark import run_benchmark as run_bev
+
+        return run_bev(cfg)
     if cfg.benchmark.name == "maplite":  # closed-loop MapLite benchmark (thesis Table 3.2), no GROUNDED data
         from src.sim.maplite.evaluate import run_benchmark as run_maplite
 

@@ -1,0 +1,19 @@
+# BEV semantic segmentation data (thesis 4.3.2): the BEV world's train/val/heldout maps
+# (src/data/bev/frames.py format). Generated with `python simulate.py world=bev` when root has no manifest.json.
+_target_: src.data.bev.datamodule.BevDataModule
+root: ${paths.data_dir}/bev_synth
+generate_if_missing: true   # run `simulate.py world=bev world.root=${data.root}` if the manifest is missing
+world_overrides: []         # extra simulate.py overrides for that run (e.g. [world.n_frames=8])
+crop: null                  # ours: whole 256 x 256 frames (intersections need the context: +0.13 held-out
+                            # intersection accuracy over 160-cell crops at equal cost); N = random N x N crops
+batch_size: 4               # ours
+crops_per_epoch: 48         # ours: training items (frames or crops) drawn per epoch, CPU-sized
+val_batch_size: 2
+limit_val: 16               # ours: whole validation frames scored per epoch (null: all)
+limit_test: null            # null: every held-out frame
+rotate: true                # random multiples of 90 deg (square crops)
+flip: true                  # left-right mirror (y -> -y)
+min_valid: 0.25             # ours: crops are redrawn (up to 8 times) until this fraction of cells has data
+stats_frames: 64            # ours: train frames sampled for the channel mean/std and class frequencies
+num_workers: 0
+seed: ${oc.select:seed,0}

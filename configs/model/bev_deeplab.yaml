@@ -1,0 +1,30 @@
+# @package _global_
+# Six-channel DeepLabv3 BEV segmenter (thesis 4.3.2; src/models/bev_deeplab.py,
+# src/models/bev_segmentation_module.py). `python train.py model=bev_deeplab` trains the CPU-sized
+# default on the BEV world; `experiment=bev_deeplab_full` is the thesis-sized ResNet-101 on GPU.
+defaults:
+  - override /data: bev
+
+model:
+  _target_: src.models.bev_segmentation_module.BevSegmentationModule
+  name: bev_deeplab
+  net:                        # src.models.bev_deeplab.BevDeepLab
+    backbone: resnet18        # ours: CPU-sized; the thesis uses resnet101 (experiment=bev_deeplab_full)
+    output_stride: 16         # ours: CPU-sized (DeepLabv3 at 8 = experiment=bev_deeplab_full); the decoder restores detail
+    head_channels: 128        # ours: ASPP width (DeepLabv3: 256)
+    atrous_rates: [6, 12, 18] # DeepLabv3's rates at output stride 16
+    decoder: true             # ours: stride-4 + full-resolution decoder; lane lines are one 0.2 m cell wide
+    aux: false
+    weights_path: null        # a local torchvision checkpoint (COCO DeepLabV3 or ImageNet backbone); RGB filters -> R,G,B
+  lr: 0.002                   # ours
+  weight_decay: 1.0e-4        # ours
+  schedule: cosine            # ours: cosine after a short warm-up (DeepLab: poly)
+  warmup_frac: 0.05
+  epochs: 10                  # ours: CPU-sized budget (the default trainer caps max_epochs at 10)
+  class_weights: auto         # ours: frequency^-power weights (lane lines are ~1 % of the cells)
+  class_weight_power: 0.5     # ours: held-out overall 0.922, road 0.84, lane line 0.63 (0.75: 0.906, 0.72, 0.75)
+  aux_weight: 0.4             # torchvision's aux loss weight (used when net.aux)
+  example_shape: [128, 128]   # replaced by the dataset's grid at setup (the exported ONNX input H, W)
+  torch_threads: 1            # ours: one intra-op thread per process on the shared 2-core CPU; null = torch default
+
+monitor: val/loss

@@ -1,0 +1,203 @@
+"""LightningModule for the six-channel BEV DeepLabv3 (thesis 4.3.2; metrics as 4.4.2, Fig. 4-5).
+
+``python train.py model=bev_deeplab`` trains it on ``src.data.bev.datamodule``. Loss: cross-entropy
+over the four classes with ``ignore_index`` 255, so cells without sensor data are excluded
+(4.3.2), optional class weights (a list, or ``auto``: the train split's class frequencies to the
+power ``-class_weight_power``, normalised to mean 1), plus ``aux_weight`` x the FCN auxiliary head's loss
+when the network has one. AdamW with a cosine (or poly) schedule over the run's steps.
+
+Validation/test log ``loss``, overall accuracy ``acc``, per-class accuracy ``acc_<class>`` (the
+row-normalised confusion diagonal: per-class recall, as in Fig. 4-5) and ``miou`` over valid cells.
+
+The datamodule's normalisation statistics and the grid (shape, resolution) are copied into
+buffers at ``setup``, so they live in the checkpoint; ``onnx_metadata`` exports them with the
+channel and class names, the backbone and the format version that ``src.runtime.bev_segmenter``
+checks. The exported graph takes normalised (B, 6, H, W) frames (NaN already 0) at the
+training grid's H, W and returns class probabilities (B, 4, H, W).
+"""
+
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from src.data.bev.frames import CHANNELS, CLASSES, IGNORE_INDEX, VERSION
+from src.data.lidar.datamodule import plain
+from src.models.bev_deeplab import BevDeepLab
+from src.runtime.bev_segmenter import ONNX_FORMAT
+
+
+def confusion(pred: torch.Tensor, y: torch.Tensor, n: int, ignore: int = IGNORE_INDEX) -> torch.Tensor:
+    """(n, n) counts, rows = true class, columns = predicted, over cells with y != ignore."""
+    keep = y != ignore
+    idx = y[keep].long() * n + pred[keep].long()
+    return torch.bincount(idx, minlength=n * n).reshape(n, n)
+
+
+def scores(counts: np.ndarray) -> dict:
+    """Overall accuracy, per-class recall (row-normalised diagonal), per-class IoU, mIoU."""
+    counts = np.asarray(counts, dtype=np.float64)
+    rows, cols, diag = counts.sum(1), counts.sum(0), np.diag(counts)
+    recall = np.divide(diag, rows, out=np.full_like(diag, np.nan), where=rows > 0)
+    union = rows + cols - diag
+    iou = np.divide(diag, union, out=np.full_like(diag, np.nan), where=union > 0)
+    return {"accuracy": float(diag.sum() / max(counts.sum(), 1)), "per_class": recall, "iou": iou,
+            "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan")}
+
+
+def masked_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Cross-entropy over cells with data; 0 (with a gradient path) when a batch has none."""
+    if not bool((y != IGNORE_INDEX).any()):
+        return logits.sum() * 0.0
+    return F.cross_entropy(logits, y, weight=weight, ignore_index=IGNORE_INDEX)
+
+
+class BevSegmentationModule(L.LightningModule):
+    def __init__(self, name: str = "bev_deeplab", net: dict | None = None, lr: float = 1e-3,
+                 weight_decay: float = 1e-4, schedule: str = "cosine", warmup_frac: float = 0.05,
+                 epochs: int | None = None, class_weights: str | list | None = None,
+                 class_weight_power: float = 0.5, aux_weight: float = 0.4,
+                 example_shape: tuple[int, int] = (128, 128), torch_threads: int | None = None):
+        super().__init__()
+        net, class_weights, example_shape = plain(net), plain(class_weights), plain(example_shape)
+        if schedule not in ("cosine", "poly", "constant"):
+            raise ValueError(f"model.schedule: {schedule!r}, expected 'cosine', 'poly' or 'constant'")
+        if isinstance(class_weights, str) and class_weights != "auto":
+            raise ValueError(f"model.class_weights: {class_weights!r}, expected null, 'auto' or a list of {len(CLASSES)}")
+        if isinstance(class_weights, list) and len(class_weights) != len(CLASSES):
+            raise ValueError(f"model.class_weights: {len(class_weights)} values, expected {len(CLASSES)}")
+        self.save_hyperparameters()
+        self.net = BevDeepLab(in_channels=len(CHANNELS), num_classes=len(CLASSES), **(net or {}))
+        self.register_buffer("norm_mean", torch.zeros(len(CHANNELS)))
+        self.register_buffer("norm_std", torch.ones(len(CHANNELS)))
+        self.register_buffer("class_weight", torch.ones(len(CLASSES)))
+        self.register_buffer("grid_shape", torch.tensor(list(example_shape), dtype=torch.long))
+        self.register_buffer("resolution_m", torch.tensor(0.2, dtype=torch.float64))  # thesis-scale 0.2 m cells (ours)
+        self.register_buffer("has_stats", torch.zeros((), dtype=torch.bool))
+        if isinstance(class_weights, list):
+            self.class_weight.copy_(torch.tensor(class_weights, dtype=torch.float32))
+        if torch_threads:
+            torch.set_num_threads(int(torch_threads))
+
+    # ---- statistics from the datamodule ----------------------------------------------
+    def set_stats(self, stats: dict) -> None:
+        self.norm_mean.copy_(torch.tensor(stats["mean"], dtype=torch.float32))
+        self.norm_std.copy_(torch.tensor(stats["std"], dtype=torch.float32))
+        if "shape" in stats:
+            self.grid_shape.copy_(torch.tensor(stats["shape"], dtype=torch.long))
+        if "resolution_m" in stats:
+            self.resolution_m.fill_(float(stats["resolution_m"]))
+        if self.hparams.class_weights == "auto":
+            freq = torch.tensor(stats["class_frequency"], dtype=torch.float32).clamp_min(1e-4)
+            w = freq.pow(-float(self.hparams.class_weight_power))
+            self.class_weight.copy_(w / w.mean())
+        self.has_stats.fill_(True)
+
+    def setup(self, stage: str) -> None:
+        # on resume the checkpoint's buffers are restored after this and win
+        stats = getattr(getattr(self.trainer, "datamodule", None), "stats", None)
+        if stats is not None:
+            self.set_stats(stats)
+
+    @property
+    def example_input_array(self) -> torch.Tensor:
+        return torch.zeros(1, len(CHANNELS), *self.grid_shape.tolist())
+
+    # ---- network --------------------------------------------------------------------
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalised (B, 6, H, W) -> class probabilities (B, 4, H, W) (the exported graph)."""
+        return torch.softmax(self.net(x), dim=1)
+
+    def _loss(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits, aux = self.net(x, with_aux=True)
+        loss = masked_cross_entropy(logits, y, self.class_weight)
+        if aux is not None and self.hparams.aux_weight:
+            loss = loss + self.hparams.aux_weight * masked_cross_entropy(aux, y, self.class_weight)
+        return loss, logits
+
+    def training_step(self, batch, batch_idx):
+        loss, _ = self._loss(batch["x"], batch["y"])
+        self.log("train/loss", loss, prog_bar=True, batch_size=len(batch["x"]))
+        return loss
+
+    def on_train_epoch_end(self) -> None:
+        # the model's own epoch budget (configs/trainer comes later in the defaults and sets max_epochs)
+        if self.hparams.epochs and self.current_epoch + 1 >= self.hparams.epochs:
+            self.trainer.should_stop = True
+
+    # ---- evaluation -------------------------------------------------------------------
+    def _eval_start(self) -> None:
+        self._counts = torch.zeros(len(CLASSES), len(CLASSES), dtype=torch.long)
+
+    def _eval_step(self, stage: str, batch) -> None:
+        logits = self.net(batch["x"])
+        loss = masked_cross_entropy(logits, batch["y"], self.class_weight)
+        self.log(f"{stage}/loss", loss, batch_size=len(batch["x"]))
+        self._counts += confusion(logits.argmax(1), batch["y"], len(CLASSES)).cpu()
+
+    def _eval_end(self, stage: str) -> None:
+        s = scores(self._counts.numpy())
+        self.log(f"{stage}/acc", s["accuracy"], prog_bar=True)
+        self.log(f"{stage}/miou", s["miou"])
+        for name, value in zip(CLASSES, s["per_class"]):
+            self.log(f"{stage}/acc_{name}", float(value) if math.isfinite(value) else 0.0)
+
+    def on_validation_epoch_start(self):
+        self._eval_start()
+
+    def validation_step(self, batch, batch_idx):
+        self._eval_step("val", batch)
+
+    def on_validation_epoch_end(self):
+        self._eval_end("val")
+
+    def on_test_epoch_start(self):
+        self._eval_start()
+
+    def test_step(self, batch, batch_idx):
+        self._eval_step("test", batch)
+
+    def on_test_epoch_end(self):
+        self._eval_end("test")
+
+    # ---- optimisation -------------------------------------------------------------------
+    def _total_steps(self) -> int:
+        t = self.trainer
+        total = int(t.estimated_stepping_batches)
+        if self.hparams.epochs and t.max_epochs and t.max_epochs > 0 and self.hparams.epochs < t.max_epochs:
+            total = math.ceil(total * self.hparams.epochs / t.max_epochs)
+        return max(total, 1)
+
+    def configure_optimizers(self):
+        opt = torch.optim.AdamW(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+        if self.hparams.schedule == "constant":
+            return opt
+        total = self._total_steps() if self._trainer is not None else 1000
+        warm = max(int(self.hparams.warmup_frac * total), 1)
+        power = 0.9  # DeepLab's poly schedule
+
+        def factor(step: int) -> float:
+            if step < warm:
+                return (step + 1) / warm
+            p = min((step - warm) / max(total - warm, 1), 1.0)
+            return 0.5 * (1 + math.cos(math.pi * p)) if self.hparams.schedule == "cosine" else (1 - p) ** power
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    # ---- export (src/tasks/export.py) ------------------------------------------------------
+    def onnx_io_names(self) -> tuple[list[str], list[str]]:
+        return ["bev"], ["probabilities"]
+
+    def onnx_metadata(self) -> dict:
+        return {"model": "bev_deeplab", "format": ONNX_FORMAT, "format_version": VERSION, "input": "bev",
+                "channels": list(CHANNELS), "classes": list(CLASSES), "ignore_index": IGNORE_INDEX,
+                "input_shape": [None, len(CHANNELS), *self.grid_shape.tolist()],
+                "norm_mean": [float(v) for v in self.norm_mean], "norm_std": [float(v) for v in self.norm_std],
+                "resolution_m": float(self.resolution_m), "grid_shape": self.grid_shape.tolist(),
+                "backbone": (self.hparams.net or {}).get("backbone", "resnet18"),
+                "nan_fill": 0.0, "output": "probabilities"}

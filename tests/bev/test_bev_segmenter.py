@@ -1,0 +1,335 @@
+"""Six-channel DeepLabv3 BEV segmenter (thesis 4.3.2): data pipeline, loss mask, widened input layer,
+training, ONNX export vs torch, the runtime segmenter, the train.py / export.py entry points and the
+held-out benchmark, all on tiny synthetic frames written through the dataset writer."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from src.data.bev.datamodule import BevDataModule, SeededSampler
+from src.data.bev.frames import IGNORE_INDEX
+from src.models.bev_deeplab import BevDeepLab, widen_first_conv
+from src.models.bev_segmentation_module import BevSegmentationModule, confusion, masked_cross_entropy, scores
+from src.models.onnx_export import export_onnx
+from src.runtime.bev_segmenter import BevSegmenter, normalise, window_starts
+from src.runtime.onnx_model import ModelMetadataError
+from tests.bev.synthetic_bev import synthetic_frame, write_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY_NET = {"backbone": "resnet18", "head_channels": 8, "output_stride": 16, "atrous_rates": [2, 4, 6]}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def tiny_bev(tmp_path_factory):
+    return write_dataset(tmp_path_factory.mktemp("bev_world"))
+
+
+def _dm(root, **kw):
+    args = dict(root=str(root), crop=16, batch_size=4, crops_per_epoch=8, limit_val=2, seed=3)
+    dm = BevDataModule(**{**args, **kw})
+    dm.setup("fit")
+    return dm
+
+
+# ---- data ---------------------------------------------------------------------------
+def test_datamodule_stats_mask_and_determinism(tiny_bev):
+    dm = _dm(tiny_bev)
+    m = dm.dataset.maps["t0"]
+    bev = np.asarray(m.bev[:], np.float32)
+    np.testing.assert_allclose(dm.stats["mean"], np.nanmean(bev, axis=(0, 2, 3)), rtol=1e-4, atol=1e-4)
+    assert abs(sum(dm.stats["class_frequency"]) - 1) < 1e-9 and dm.stats["shape"] == [32, 32]
+    a = next(iter(dm.train_dataloader()))
+    b = next(iter(_dm(tiny_bev).train_dataloader()))
+    assert a["x"].shape == (4, 6, 16, 16) and a["y"].dtype == torch.int64
+    assert torch.equal(a["x"], b["x"]) and torch.equal(a["y"], b["y"])  # deterministic by seed
+    assert torch.isfinite(a["x"]).all()  # NaN -> 0
+    loader = dm.train_dataloader()
+    first, second = next(iter(loader)), next(iter(loader))
+    assert not torch.equal(first["x"], second["x"])  # each epoch draws new crops
+    full = dm.val_set[0]
+    assert full["x"].shape == (6, 32, 32) and (full["y"][:8, :10] == IGNORE_INDEX).all()
+
+
+def test_augmentation_keeps_channels_and_labels_aligned(tiny_bev):
+    dm = _dm(tiny_bev, crop=20)
+    thr = (0.7 - dm.stats["mean"][0]) / dm.stats["std"][0]  # lane-line intensity 0.9, the rest <= 0.6
+    rotated = 0
+    for k in range(24):
+        item = dm.train_set[(k % len(dm.train_set), 1000 + k)]
+        x, y = item["x"].numpy(), item["y"].numpy()
+        ok = y != IGNORE_INDEX
+        np.testing.assert_array_equal((x[0] > thr)[ok], (y == 3)[ok])
+        np.testing.assert_array_equal((x[:5] == 0).all(0)[~ok], np.ones((~ok).sum(), bool))
+        rotated += bool((y == 3).any(0).sum() < (y == 3).any(1).sum())  # the line runs across: turned by 90 deg
+    assert rotated > 0
+
+
+def test_missing_dataset_is_reported_or_generated(tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="simulate.py world=bev"):
+        BevDataModule(root=str(tmp_path / "none"), generate_if_missing=False).prepare_data()
+    calls = []
+    monkeypatch.setattr("src.data.bev.datamodule.subprocess.run", lambda cmd, **kw: calls.append(cmd))
+    BevDataModule(root=str(tmp_path / "none"), world_overrides=["size=default"]).prepare_data()
+    assert calls and calls[0][1:4] == ["simulate.py", "world=bev", f"world.root={tmp_path / 'none'}"]
+    assert calls[0][-1] == "size=default"
+
+
+def test_sampler_draws_new_seeds_each_epoch():
+    s = SeededSampler(5, 7, seed=1)
+    e0, e1 = list(s), list(s)
+    assert len(e0) == 7 and sorted({i for i, _ in e0}) == [0, 1, 2, 3, 4] and e0 != e1
+    assert list(SeededSampler(5, 7, seed=1)) == e0
+
+
+# ---- loss and metrics -----------------------------------------------------------------
+def test_loss_ignores_invalid_cells():
+    g = torch.Generator().manual_seed(0)
+    logits = torch.randn(2, 4, 6, 6, generator=g, requires_grad=True)
+    y = torch.randint(0, 4, (2, 6, 6), generator=g)
+    y[:, :2] = IGNORE_INDEX
+    loss = masked_cross_entropy(logits, y, torch.tensor([1.0, 2.0, 1.0, 3.0]))
+    loss.backward()
+    changed = logits.detach().clone()
+    changed[:, :, :2] = torch.randn(2, 4, 2, 6, generator=g) * 100
+    assert torch.allclose(masked_cross_entropy(changed, y, torch.tensor([1.0, 2.0, 1.0, 3.0])), loss)
+    assert (logits.grad[:, :, :2] == 0).all() and logits.grad[:, :, 2:].abs().sum() > 0
+    none = torch.full((1, 6, 6), IGNORE_INDEX)
+    assert masked_cross_entropy(logits[:1], none).item() == 0.0
+
+
+def test_inputs_at_no_data_cells_do_not_reach_the_network():
+    rng = np.random.default_rng(0)
+    bev, _ = synthetic_frame(rng)
+    other = bev.copy()
+    hole = np.isnan(bev[:5])
+    other[:5][hole] = 1e6  # what a sensor would never report, where the frame had no data
+    mean, std = np.zeros(6, np.float32), np.ones(6, np.float32)
+    a, b = normalise(bev, mean, std), normalise(np.where(np.isnan(other), np.inf, bev), mean, std)
+    np.testing.assert_array_equal(a, b)
+    assert (a[:5][hole] == 0).all()
+
+
+def test_confusion_and_scores_known_answer():
+    y = torch.tensor([0, 0, 1, 1, 2, 3, IGNORE_INDEX])
+    p = torch.tensor([0, 1, 1, 1, 2, 1, 3])
+    c = confusion(p, y, 4).numpy()
+    np.testing.assert_array_equal(c, [[1, 1, 0, 0], [0, 2, 0, 0], [0, 0, 1, 0], [0, 1, 0, 0]])
+    s = scores(c)
+    assert s["accuracy"] == pytest.approx(4 / 6)
+    np.testing.assert_allclose(s["per_class"], [0.5, 1.0, 1.0, 0.0])
+    np.testing.assert_allclose(s["iou"], [0.5, 0.5, 1.0, 0.0])
+
+
+# ---- network ------------------------------------------------------------------------
+def test_widened_first_conv_copies_rgb_weights(tmp_path):
+    conv = nn.Conv2d(3, 5, 3, bias=False)
+    wide = widen_first_conv(conv)
+    w = conv.weight.detach()
+    assert wide.in_channels == 6
+    for slot, c in ((2, 0), (3, 1), (4, 2)):  # R, G, B slots of {I, Z, R, G, B, SDT}
+        assert torch.equal(wide.weight[:, slot], w[:, c])
+    for slot in (0, 1, 5):
+        assert torch.allclose(wide.weight[:, slot], w.mean(1))
+
+    import torchvision
+
+    rgb = torchvision.models.resnet18(weights=None)  # stands in for a local ImageNet checkpoint file
+    torch.save(rgb.state_dict(), tmp_path / "resnet18.pth")
+    net = BevDeepLab(**TINY_NET, weights_path=str(tmp_path / "resnet18.pth"))
+    first = net.first_conv.weight.detach()
+    assert torch.equal(first[:, 2:5], rgb.conv1.weight.detach())
+    assert torch.allclose(first[:, 5], rgb.conv1.weight.detach().mean(1))
+    assert torch.equal(net.model.backbone.layer2[0].conv1.weight, rgb.layer2[0].conv1.weight)
+    with pytest.raises(FileNotFoundError, match="weights_path"):
+        BevDeepLab(**TINY_NET, weights_path=str(tmp_path / "missing.pth"))
+
+
+def test_coco_deeplab_checkpoint_loads_except_the_head(tmp_path):
+    import torchvision
+
+    coco = torchvision.models.segmentation.deeplabv3_mobilenet_v3_large(weights=None, weights_backbone=None,
+                                                                        num_classes=21)
+    torch.save(coco.state_dict(), tmp_path / "coco.pth")
+    net = BevDeepLab(backbone="mobilenet_v3_large", weights_path=str(tmp_path / "coco.pth"))
+    w = coco.backbone["0"][0].weight.detach()
+    assert torch.equal(net.first_conv.weight[:, 2:5], w) and net.first_conv.in_channels == 6
+    assert net.model.classifier[4].out_channels == 4 and net.loaded > 100
+    assert net.eval()(torch.zeros(1, 6, 32, 32)).shape == (1, 4, 32, 32)
+
+
+@pytest.mark.parametrize("kw", [TINY_NET, {**TINY_NET, "decoder": True, "aux": True}, {"backbone": "resnet101"}])
+def test_output_shape_and_backbones(kw):
+    net = BevDeepLab(**kw).eval()
+    with torch.no_grad():
+        assert net(torch.zeros(1, 6, 24, 40)).shape == (1, 4, 24, 40)
+        logits, aux = net(torch.zeros(1, 6, 24, 40), with_aux=True)
+    assert (aux is not None) == bool(kw.get("aux")) and logits.shape == (1, 4, 24, 40)
+    assert net.first_conv.in_channels == 6
+
+
+def test_one_training_step_reduces_the_loss():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    frames = [synthetic_frame(rng) for _ in range(4)]
+    x = torch.from_numpy(normalise(np.stack([f[0] for f in frames]), np.full(6, 0.4), np.full(6, 0.3)))
+    y = torch.from_numpy(np.stack([f[1] for f in frames]).astype(np.int64))
+    module = BevSegmentationModule(net=TINY_NET, lr=1e-3, schedule="constant")
+    opt = module.configure_optimizers()
+    module.train()
+    before, _ = module._loss(x, y)
+    opt.zero_grad()
+    before.backward()
+    opt.step()
+    after, _ = module._loss(x, y)
+    assert after.item() < before.item()
+
+
+# ---- export and runtime ----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def exported(tiny_bev, tmp_path_factory):
+    dm = _dm(tiny_bev)
+    module = BevSegmentationModule(net=TINY_NET, class_weights="auto")
+    module.set_stats(dm.stats)
+    module.eval()
+    path = tmp_path_factory.mktemp("onnx") / "bev.onnx"
+    report = export_onnx(module, module.example_input_array, path, *module.onnx_io_names(),
+                         metadata=module.onnx_metadata())
+    return module, path, report, dm
+
+
+def test_onnx_matches_torch(exported):
+    module, path, report, dm = exported
+    assert report.max_abs_diff <= 1e-4
+    seg = BevSegmenter(path)
+    m = dm.dataset.maps["h0"]
+    bev = np.asarray(m.bev[0], np.float32)
+    out = seg(bev)
+    assert out.ok, out.reason
+    with torch.no_grad():
+        want = module(torch.from_numpy(normalise(bev, dm.stats["mean"], dm.stats["std"]))[None])[0].numpy()
+    assert np.abs(out.probabilities - want).max() <= 1e-4
+    labels = want.argmax(0).astype(np.uint8)
+    labels[np.isnan(bev[:5]).all(0)] = IGNORE_INDEX
+    np.testing.assert_array_equal(out.labels, labels)
+    assert (out.labels[:8, :10] == IGNORE_INDEX).all() and not out.valid[:8, :10].any()
+    assert seg.model.metadata["norm_mean"] == pytest.approx(dm.stats["mean"])
+
+
+def test_runtime_windows_frames_of_other_sizes(exported):
+    _, path, _, _ = exported
+    seg = BevSegmenter(path)  # the graph takes 32 x 32
+    rng = np.random.default_rng(1)
+    big = np.concatenate([synthetic_frame(rng)[0], synthetic_frame(rng)[0][:, :, :13]], axis=2)  # 32 x 45
+    out = seg(big)
+    assert out.ok and out.labels.shape == (32, 45) and out.probabilities.shape == (4, 32, 45)
+    np.testing.assert_allclose(out.probabilities.sum(0), 1.0, atol=1e-5)
+    small = seg(synthetic_frame(rng)[0][:, :20, :17])
+    assert small.ok and small.labels.shape == (20, 17)
+    assert window_starts(45, 32) == [0, 13] and window_starts(20, 32) == [0] and window_starts(70, 32) == [0, 19, 38]
+
+
+def test_runtime_refuses_mismatched_model_and_bad_frames(exported, tmp_path):
+    module, path, _, _ = exported
+    with pytest.raises(ModelMetadataError, match="classes"):
+        BevSegmenter(path, classes=("background", "road", "lane_line", "intersection"))
+    with pytest.raises(ModelMetadataError, match="channels"):
+        BevSegmenter(path, channels=("red", "green", "blue", "intensity", "height", "sdt"))
+    with pytest.raises(ModelMetadataError, match="resolution_m"):
+        BevSegmenter(path, resolution_m=0.1)
+    meta = {**module.onnx_metadata(), "format_version": 99}
+    old = tmp_path / "old.onnx"
+    export_onnx(module, module.example_input_array, old, *module.onnx_io_names(), metadata=meta)
+    with pytest.raises(ModelMetadataError, match="format_version"):
+        BevSegmenter(old)
+    seg = BevSegmenter(path)
+    nan = seg(np.full((6, 32, 32), np.nan, np.float32))
+    assert not nan.ok and "no sensor data" in nan.reason and (nan.labels == IGNORE_INDEX).all()
+    for bad in (np.zeros((5, 32, 32)), np.zeros((32, 32)), np.zeros((6, 0, 4)), "not an array"):
+        out = seg(bad)
+        assert not out.ok and out.reason
+
+
+# ---- entry points ----------------------------------------------------------------------
+def _run(*args, timeout=300):
+    result = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+                            env={**__import__("os").environ, "OMP_NUM_THREADS": "1"})
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result
+
+
+TINY_OVERRIDES = ["model.net.head_channels=8", "model.net.output_stride=16", "model.net.atrous_rates=[2,4,6]",
+                  "model.epochs=1", "data.crop=16", "data.batch_size=4", "data.crops_per_epoch=8",
+                  "data.limit_val=2", "data.generate_if_missing=false", "trainer=cpu", "trainer.max_epochs=1"]
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_bev, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("bev_train")
+    result = _run("train.py", "model=bev_deeplab", f"data.root={tiny_bev}", *TINY_OVERRIDES,
+                  f"paths.log_dir={tmp}/logs", f"hydra.run.dir={tmp}/run")
+    return tmp, tmp / "run" / "checkpoints" / "last.ckpt", result
+
+
+def test_train_py_model_bev_deeplab(trained, tiny_bev):
+    tmp, ckpt, result = trained
+    assert "val/acc_lane_line" in result.stdout and ckpt.is_file()
+    module = BevSegmentationModule.load_from_checkpoint(str(ckpt), map_location="cpu")
+    dm = _dm(tiny_bev)
+    assert bool(module.has_stats) and module.norm_mean.tolist() == pytest.approx(dm.stats["mean"])
+    assert module.grid_shape.tolist() == [32, 32]
+
+
+def test_export_task_model_bev_deeplab(trained):
+    """`export.py model=bev_deeplab ckpt_path=...`: the export task on the composed export config (in process)."""
+    from hydra import compose, initialize_config_dir
+
+    from src.tasks.export import run
+    from src.utils.entry import CONFIG_DIR
+
+    tmp, ckpt, _ = trained
+    out = tmp / "bev.onnx"
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("export", overrides=["model=bev_deeplab", f"ckpt_path={ckpt}", f"output_path={out}"])
+    assert run(cfg) == str(out)
+    seg = BevSegmenter(out)
+    assert seg.model.metadata["backbone"] == "resnet18" and seg.window == (32, 32)
+
+
+def test_benchmark_on_the_heldout_map(trained, tiny_bev, tmp_path):
+    from omegaconf import OmegaConf
+
+    from src.models.bev_segmentation_benchmark import run_benchmark
+
+    _, ckpt, _ = trained
+    cfg = OmegaConf.create({"benchmark": {
+        "name": "bev_segmentation", "data_root": str(tiny_bev), "checkpoint": str(ckpt), "runs_dir": str(tmp_path),
+        "train_overrides": [], "threads": 1, "figure_frame": 0, "delta_max_m": 5.0, "limit_frames": None,
+        "output_dir": str(tmp_path / "results")}})
+    report = run_benchmark(cfg)
+    saved = json.loads((tmp_path / "results" / "bev_segmentation.json").read_text())
+    assert saved["heldout_map"] == "h0" and saved["frames"] == 2
+    conf = np.array(saved["confusion"])
+    counts = np.array(saved["counts"])
+    assert conf.shape == (4, 4) and counts.sum() == saved["valid_cells"]
+    rows = counts.sum(1) > 0
+    np.testing.assert_allclose(conf[rows].sum(1), 1.0, atol=1e-9)
+    assert saved["overall_accuracy"] == pytest.approx(np.trace(counts) / counts.sum(), abs=1e-4)
+    assert set(saved["per_class"]) == {"background", "road", "intersection", "lane_line"}
+    assert report["overall_accuracy"] == saved["overall_accuracy"]
+    for fig in ("bev_segmentation_confusion.png", "bev_segmentation_frame.png"):
+        assert (tmp_path / "results" / fig).stat().st_size > 10_000
