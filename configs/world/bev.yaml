@@ -22,7 +22,7 @@ split:                     # whole maps per split, so val / heldout places are n
   heldout: [DEU_Starnberg-1_1_T-1]
 sizes:
   default:
-    drives: {train: 4, val: 2, heldout: 2}      # ours: drives per map (each ~10-20 frames)
+    drives: {train: 7, val: 2, heldout: 2}      # ours: drives per map (each ~10-20 frames)
     frame: {grid_m: 51.2}                       # 256 x 256 at 0.2 m
   full:
     drives: {train: 40, val: 10, heldout: 10}   # ours; thesis 4.4.1 had 100 sequences at 10 Hz

@@ -3,13 +3,12 @@
 import json
 from dataclasses import replace
 
-import cv2
 import numpy as np
 import pytest
 
 from src.data.bev.frames import read_bev_dataset
 from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_raster import LabelRasterizer, world_to_pixel
+from src.data.maps.hd_raster import LabelRasterizer, grid_coordinates
 from src.data.maps.sd_map import SDEdge, SDMap, SDNode
 from src.runtime.bev_projection import BevGridSpec, CameraModel
 from src.sim.bev.cameras import make_cameras, pixel_rays
@@ -18,7 +17,7 @@ from src.sim.bev.layout import assume_markings
 from src.sim.bev.lidar import LidarParams
 from src.sim.bev.obstacles import CAR, Obstacles
 from src.sim.bev.raycast import cast
-from src.sim.bev.scene import Region, Scene
+from src.sim.bev.scene import Region, Scene, SceneParams
 from src.sim.bev.sdt import sd_distance
 from src.sim.bev.world import FrameMaker, generate, load_map, render_map
 from tests.sim.bev_helpers import ANGLET, TINY, straight_road, tiny_config, tiny_job
@@ -159,26 +158,29 @@ def test_written_dataset_passes_the_reader(dataset):
 
 
 def _union_labels(raster, center, yaw, shape, res):
-    """Reference labels: every road / intersection / line polygon of the HD map filled on its own."""
-    out = np.zeros(shape, np.uint8)
+    """Independent reference labels: a cell takes the class of every road / intersection / line
+    polygon that contains its centre (matplotlib point-in-polygon), later classes on top."""
+    from matplotlib.path import Path
+
+    xy = grid_coordinates(center, yaw, shape, res).reshape(-1, 2)
+    out = np.zeros(len(xy), np.uint8)
     for key, value in (("road", 1), ("intersection", 2), ("lines", 3)):
         for p in getattr(raster, key):
-            q = np.round(world_to_pixel(p, center, yaw, shape, res) * 16).astype(np.int32).reshape(-1, 1, 2)
-            cv2.fillPoly(out, [q], value, shift=4)
-    return out
+            out[Path(p).contains_points(xy)] = value
+    return out.reshape(shape)
 
 
 def test_labels_agree_with_the_hd_map(dataset):
     root, _ = dataset
     m = read_bev_dataset(root).maps["anglet"]
     hd = assume_markings(load_map(ANGLET))
-    raster = LabelRasterizer(hd)
+    raster = LabelRasterizer(hd, lane_line_width_m=SceneParams().line_width_m)   # labels the painted width
     for i in range(len(m)):
         x, y, yaw = m.poses["x"][i], m.poses["y"][i], m.poses["yaw"][i]
         expect = _union_labels(raster, (x, y), yaw, (128, 128), 0.2)
         lab = np.asarray(m.labels[i])
         valid = lab != 255
-        assert np.array_equal(lab[valid], expect[valid])
+        assert np.mean(lab[valid] != expect[valid]) < 1e-3      # cell centres exactly on an edge may differ
         # invalid exactly where the BEV has neither intensity nor height
         bev = np.asarray(m.bev[i], np.float32)
         assert np.array_equal(~valid, np.isnan(bev[0]) & np.isnan(bev[1]))

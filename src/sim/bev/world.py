@@ -18,7 +18,6 @@ from dataclasses import asdict, dataclass, fields, replace
 from multiprocessing import get_context
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from src.data.bev.frames import (
@@ -31,7 +30,7 @@ from src.data.bev.frames import (
 from src.data.maps.errors import MapFormatError
 from src.data.maps.hd_loader import load_hd_map
 from src.data.maps.hd_map import HDMap
-from src.data.maps.hd_raster import LabelRasterizer, world_to_pixel
+from src.data.maps.hd_raster import LabelRasterizer
 from src.data.maps.hd_to_sd import derive_sd_map
 from src.runtime.bev_projection import BevAccumulator, BevGridSpec, CameraModel
 from src.sim.bev.cameras import CameraParams, CameraRig
@@ -41,7 +40,7 @@ from src.sim.bev.lidar import LidarParams, LidarRig
 from src.sim.bev.scene import Region, Scene, SceneParams
 from src.sim.bev.sdt import sd_distance
 
-GENERATOR_VERSION = 2   # bump when the rendering changes, so datasets made by older code are redone
+GENERATOR_VERSION = 3   # bump when the rendering changes, so datasets made by older code are redone
 
 
 @dataclass(frozen=True)
@@ -84,25 +83,6 @@ def load_map(path: str | Path, name: str = "") -> HDMap:
                              "Lanelet2 .osm or CommonRoad .xml lane map") from e
 
 
-class _Labels(LabelRasterizer):
-    """hd_raster's labels, filled one polygon at a time.
-
-    Workaround (reported): LabelRasterizer._fill passes all polygons to one cv2.fillPoly call, which
-    fills by parity, so overlapping lane / intersection polygons leave holes (~1.3 % of the label
-    cells of this dataset). Remove once hd_raster fills per polygon."""
-
-    def _fill(self, img, key: str, value: int, center_xy, yaw, shape, resolution) -> None:
-        polys, box = getattr(self, key), self._boxes[key]
-        if not polys:
-            return
-        reach = 0.5 * np.hypot(*shape) * resolution + resolution
-        cx, cy = center_xy
-        near = (box[:, 0] <= cx + reach) & (box[:, 2] >= cx - reach) & (box[:, 1] <= cy + reach) & (box[:, 3] >= cy - reach)
-        for i in np.flatnonzero(near):
-            q = np.round(world_to_pixel(polys[i], center_xy, yaw, shape, resolution) * 16).astype(np.int32)
-            cv2.fillPoly(img, [q.reshape(-1, 1, 2)], int(value), lineType=cv2.LINE_8, shift=4)
-
-
 @dataclass
 class _Job:
     name: str
@@ -128,7 +108,7 @@ class FrameMaker:
         fp = job.frame
         self.fp, self.scene = fp, scene
         self.sd = derive_sd_map(hd, perturb_m=fp.perturb_m, seed=job.seed)
-        self.labeller = _Labels(hd)
+        self.labeller = LabelRasterizer(hd, lane_line_width_m=job.scene.line_width_m)  # label the painted width
         self.spec = BevGridSpec.square(fp.grid_m, fp.resolutions)
         self.lidar, self.cams = LidarRig(job.lidar, job.seed), CameraRig(job.cameras, job.seed)
         self.models = [CameraModel(c.K, c.T_vehicle_camera, c.width, c.height, name=f"cam{k}")
