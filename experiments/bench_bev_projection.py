@@ -26,9 +26,7 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,24 +37,19 @@ import cv2
 import numpy as np
 
 from src.estimators.occlusion_distance_transform import class_distance_transforms
-from src.runtime.bev_projection import BevAccumulator, BevGridSpec, CameraModel, paint_points, pose_matrix, project_bev
+from src.runtime.bev_projection import (
+    BevAccumulator,
+    BevGridSpec,
+    CameraModel,
+    paint_points,
+    pose_matrix,
+    project_bev,
+)
+from src.utils.timing import median_time
 
 GOAL_PROJECT_S = 0.100
 GOAL_DT_S = 0.020
 N_SCANS, RATE_HZ, SPEED, YAW_RATE = 40, 10.0, 10.0, 0.1
-
-
-def _median_time(fn, repeats: int) -> tuple[float, float]:
-    """Median wall-clock and median process CPU seconds of ``fn`` (CPU time is the cost without the
-    wait for a core on a shared machine)."""
-    fn()
-    wall, cpu = [], []
-    for _ in range(repeats):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return statistics.median(wall), statistics.median(cpu)
 
 
 def lidar_scan(rng, n_columns: int = 2048) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +147,7 @@ def main() -> None:
     spec = BevGridSpec()
 
     rgb0 = paint_points(scans[0][0], cams)
-    paint_s, paint_cpu = _median_time(lambda: paint_points(scans[0][0], cams), max(3, args.repeats // 3))
+    paint_s, paint_cpu = median_time(lambda: paint_points(scans[0][0], cams), max(3, args.repeats // 3))
     colours = [paint_points(p, cams) for p, _ in scans]
     seen_fraction = float(np.isfinite(rgb0[:, 0]).mean())
 
@@ -162,32 +155,32 @@ def main() -> None:
     for (p, i), t, c in zip(scans, poses, colours):
         acc.add(p, i, t, rgb=c)
     spare = BevAccumulator(spec, n_scans=N_SCANS)
-    add_s, add_cpu = _median_time(lambda: spare.add(scans[0][0], scans[0][1], poses[0], rgb=colours[0]), args.repeats)
+    add_s, add_cpu = median_time(lambda: spare.add(scans[0][0], scans[0][1], poses[0], rgb=colours[0]), args.repeats)
 
     now = poses[-1]
     frame = acc.project(now)
-    project_s, project_cpu = _median_time(lambda: acc.project(now), args.repeats)
+    project_s, project_cpu = median_time(lambda: acc.project(now), args.repeats)
 
     bare = BevAccumulator(spec, n_scans=N_SCANS)
     for (p, i), t in zip(scans, poses):
         bare.add(p, i, t)
-    nocol_s, nocol_cpu = _median_time(lambda: bare.project(now), args.repeats)
+    nocol_s, nocol_cpu = median_time(lambda: bare.project(now), args.repeats)
 
     inv_now = np.linalg.inv(now)
     clouds = [(p, i, inv_now @ t) for (p, i), t in zip(scans, poses)]
-    func_s, func_cpu = _median_time(lambda: project_bev(clouds, colours, spec), max(3, args.repeats // 3))
+    func_s, func_cpu = median_time(lambda: project_bev(clouds, colours, spec), max(3, args.repeats // 3))
 
     # a machine-speed reference in the same run: one plain np.bincount of 5.2 M random cell keys (the
     # cheapest single statistic over all points); the ratio travels between loaded and quiet machines
     total_points = sum(len(p) for p, _ in scans)
     ref_keys = np.random.default_rng(1).integers(0, 258 * 258, total_points)
-    ref_s, ref_cpu = _median_time(lambda: np.bincount(ref_keys, minlength=258 * 258), args.repeats)
+    ref_s, ref_cpu = median_time(lambda: np.bincount(ref_keys, minlength=258 * 258), args.repeats)
 
     labels, valid = bev_labels(rng)
-    dt_cv2 = _median_time(lambda: class_distance_transforms(labels, valid, 4, 0.1, 10.0, classes=(1, 2, 3)), args.repeats)
-    dt_scipy = _median_time(lambda: class_distance_transforms(labels, valid, 4, 0.1, 10.0, classes=(1, 2, 3),
+    dt_cv2 = median_time(lambda: class_distance_transforms(labels, valid, 4, 0.1, 10.0, classes=(1, 2, 3)), args.repeats)
+    dt_scipy = median_time(lambda: class_distance_transforms(labels, valid, 4, 0.1, 10.0, classes=(1, 2, 3),
                                                               backend="scipy"), max(3, args.repeats // 3))
-    dt_cv2_4 = _median_time(lambda: class_distance_transforms(labels, valid, 4, 0.1, 10.0), args.repeats)
+    dt_cv2_4 = median_time(lambda: class_distance_transforms(labels, valid, 4, 0.1, 10.0), args.repeats)
 
     result = {
         "scans": N_SCANS, "points_per_scan": len(scans[0][0]), "total_points": total_points,

@@ -21,10 +21,8 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,16 +31,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np
 import torch
 
-
-def _median_time(fn, repeats: int) -> tuple[float, float]:
-    fn()  # warm-up
-    wall, cpu = [], []
-    for _ in range(repeats):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return statistics.median(wall), statistics.median(cpu)
+from src.utils.timing import median_time
 
 
 def _module(ckpt: str | None):
@@ -92,7 +81,7 @@ def main() -> None:
         for label, threads in (("1thread", 1), ("default", 0)):
             seg = BevSegmenter(path, threads=threads)
             assert seg(bev).ok
-            results[f"onnx_{label}"] = _median_time(lambda: seg(bev), args.repeats)
+            results[f"onnx_{label}"] = median_time(lambda: seg(bev), args.repeats)
     x = torch.from_numpy(normalise(bev, module.norm_mean.numpy(), module.norm_std.numpy()))[None]
     for label, threads in (("1thread", 1), ("default", default_threads)):
         torch.set_num_threads(threads)
@@ -101,7 +90,7 @@ def main() -> None:
             with torch.no_grad():
                 module(x)
 
-        results[f"torch_{label}"] = _median_time(run, args.repeats)
+        results[f"torch_{label}"] = median_time(run, args.repeats)
     torch.set_num_threads(default_threads)
 
     out = {"frame": frame, "frame_shape": list(bev.shape), "model": source,

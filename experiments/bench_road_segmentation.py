@@ -22,10 +22,8 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,21 +33,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import torch
 
+from src.utils.timing import median_time
+
 THESIS_SVM_S = 0.19
-
-
-def _median_time(fn, repeats: int) -> tuple[float, float]:
-    """Median wall-clock and median process CPU seconds of ``fn``. On a shared machine the CPU time
-    (all threads of this process; everything runs on one thread here) is the cost without the wait
-    for a core, the wall time what the car would see under that load."""
-    fn()  # warm-up
-    wall, cpu = [], []
-    for _ in range(repeats):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-    return statistics.median(wall), statistics.median(cpu)
 
 
 def _scan(path: str | None):
@@ -116,9 +102,9 @@ def main() -> None:
                         metadata=m.onnx_metadata())
             segmenters[name] = RoadSegmenter(path, threads=1)
         args_scan = (scan.xyz, scan.intensity, scan.ring, scan.returned)
-        timings = {"svm_runtime": _median_time(lambda: segmenters["svm"](*args_scan), args.repeats),
-                   "svm_features": _median_time(lambda: road_features(*args_scan), args.repeats),
-                   "pointnet": _median_time(lambda: segmenters["pointnet"](*args_scan), max(3, args.repeats // 3))}
+        timings = {"svm_runtime": median_time(lambda: segmenters["svm"](*args_scan), args.repeats),
+                   "svm_features": median_time(lambda: road_features(*args_scan), args.repeats),
+                   "pointnet": median_time(lambda: segmenters["pointnet"](*args_scan), max(3, args.repeats // 3))}
         sc = models["sparseconv"]
 
         def sparse():
@@ -126,7 +112,7 @@ def main() -> None:
             with torch.no_grad():
                 sc.logits(item)
 
-        timings["sparseconv"] = _median_time(sparse, max(3, args.repeats // 3))
+        timings["sparseconv"] = median_time(sparse, max(3, args.repeats // 3))
     for key, (wall, cpu) in timings.items():
         results[f"{key}_s"], results[f"{key}_cpu_s"] = wall, cpu
     svm = results["svm_runtime_s"]

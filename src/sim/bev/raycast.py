@@ -14,6 +14,7 @@ import numpy as np
 
 from src.sim.bev.obstacles import Obstacles
 from src.sim.bev.scene import Region
+from src.sim.lidar.raycast import _sector   # azimuth-sector lookup shared with the lidar world
 
 
 def ground_hits(region: Region, origin: np.ndarray, d: np.ndarray, t_min: float, t_max: float, samples: int = 32,
@@ -72,18 +73,6 @@ def _slab(o: np.ndarray, d: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: fl
     sign = -np.sign(dl[np.arange(len(dl)), axis])
     hit = (tn <= tf) & (tn > 0)
     return np.where(hit, tn, np.inf), axis, sign, rot
-
-
-def _sector(az_sorted: np.ndarray, centre: float, half: float) -> np.ndarray:
-    if half >= np.pi:
-        return np.arange(len(az_sorted))
-    lo, hi = centre - half, centre + half
-    parts = [np.arange(np.searchsorted(az_sorted, max(lo, -np.pi)), np.searchsorted(az_sorted, min(hi, np.pi)))]
-    if lo < -np.pi:
-        parts.append(np.arange(np.searchsorted(az_sorted, lo + 2 * np.pi), len(az_sorted)))
-    if hi > np.pi:
-        parts.append(np.arange(0, np.searchsorted(az_sorted, hi - 2 * np.pi)))
-    return np.concatenate(parts)
 
 
 def cast(region: Region, obstacles: Obstacles, origin: np.ndarray, d: np.ndarray, t_min: float, t_max: float,
