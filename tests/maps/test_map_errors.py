@@ -103,3 +103,27 @@ def test_commonroad_reader_rejects_other_roots(tmp_path):
     p = tmp_path / "empty.xml"
     p.write_text(commonroad())
     raises_naming(p, "no <lanelet> elements")
+
+
+def test_osm_map_spanning_two_utm_zones_is_refused(tmp_path):
+    """A road from 8.0 E to 20.0 E cannot be one UTM zone's metres: clear error naming the file."""
+    from src.data.maps.osm_reader import read_osm
+
+    p = tmp_path / "wide.osm"
+    p.write_text("<?xml version='1.0'?>\n<osm version='0.6'>"
+                 "<node id='1' lat='48.0' lon='8.0'/><node id='2' lat='48.0' lon='14.0'/><node id='3' lat='48.0' lon='20.0'/>"
+                 "<way id='10'><nd ref='1'/><nd ref='2'/><nd ref='3'/><tag k='highway' v='primary'/></way></osm>")
+    with pytest.raises(MapFormatError) as info:
+        read_osm(p)
+    msg = str(info.value)
+    assert str(p) in msg and "outside UTM zone 32N" in msg and "lon 8.000..20.000" in msg
+
+
+def test_utm_zone_check_accepts_the_margin_and_the_hemisphere():
+    from src.geometry.utm import check_in_zone
+
+    check_in_zone([9.0, 12.9, 5.1], [48.0, 48.1, 47.9], 32632)          # zone 32N: 6..12 E plus 1 deg
+    with pytest.raises(ValueError, match="EPSG:32632"):
+        check_in_zone([9.0], [-5.0], 32632)                             # southern hemisphere point
+    with pytest.raises(ValueError, match="zone 32N"):
+        check_in_zone([13.5], [48.0], 32632)

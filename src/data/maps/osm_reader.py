@@ -20,7 +20,7 @@ import numpy as np
 
 from src.data.maps.errors import MapFormatError
 from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.geometry.utm import lonlat_to_utm
+from src.geometry.utm import check_in_zone, lonlat_to_utm
 
 DRIVABLE = frozenset({
     "motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
@@ -141,6 +141,10 @@ def read_osm(path, highways=DRIVABLE, largest_component: bool = False) -> SDMap:
     lon = np.array([locs[n][0] for n in node_ids] + [locs[n][0] for n in locs])
     lat = np.array([locs[n][1] for n in node_ids] + [locs[n][1] for n in locs])
     e_all, n_all, epsg = lonlat_to_utm(lon, lat)
+    try:
+        check_in_zone(lon, lat, epsg, where=f"{path}: node locations")
+    except ValueError as exc:
+        raise MapFormatError(str(exc)) from None
     xy_of = {n: (e, nn) for n, e, nn in zip(list(node_ids) + list(locs), e_all, n_all)}
     graph_set = set(node_ids)
 
