@@ -20,4 +20,5 @@ min_goal_distance: 400.0         # ours
 ablations: [reference, maplite, no_registration, no_variational_planner, neither, no_smart_replanning]
 full_replan_latency_s: 0.1       # 3.3.4: route planning latency without fast_update (100 ms)
 fast_update_latency_s: 0.0015    # 3.3.4: with fast_update (1.5 ms)
+perception_latency_s: 0.02       # ours: registration 3.5 ms + variational planner 15 ms (results/bench_maplite.json)
 workers: 2                       # processes for independent runs

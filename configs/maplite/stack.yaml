@@ -10,6 +10,12 @@ degraded_speed: 3.0          # ours: speed cap while coasting on odometry / off 
 turn_speed: 3.5              # ours: speed cap for left/right turns at intersections
 odom_timeout: 0.5            # ours: wheel-speed silence that counts as a dropout (s)
 diverged_slow_after: 5       # ours: failed registrations in a row before slowing down
+road_end_distance: 8.0       # ours: goal point nearer than this (= lookahead) and ...
+road_end_gap: 5.0            # ours: ... farther than this from r_n: the perceived road ends, stop ...
+road_end_margin: 3.0         # ours: ... this far before the goal point
+perception_latency: 0.0      # ours: 0 = paths apply at once; evaluate.py benchmark=maplite sets measured/thesis latencies
+fast_update_latency: 0.0     # 3.3.4: 1.5 ms on the car (set by the benchmark)
+full_replan_latency: 0.0     # 3.3.4: 100 ms on the car (set by the benchmark)
 steer_pid: [8.0, 0.0, 0.1]   # 3.4.1: steering PID (kp, ki, kd) -> steering rate (ours: gains)
 speed_pid: [1.5, 0.3, 0.0]   # 3.4.1: speed PID (kp, ki, kd) -> acceleration (ours: gains)
 max_steer_rate: 0.8          # ours (rad/s)
@@ -52,6 +58,7 @@ var:                         # 3.3.5 variational planner
   n_ctrl: 6                  # ours: B-spline control points
   k: 24                      # 3.3.5 k spline samples (ours: value)
   smooth_cells: 1.5          # ours
+  reach_radius: 4.5          # ours: road components farther from the car are segmentation noise
   min_road_points: 30        # ours
   max_iter: 20               # ours
   max_fun: 40                # ours

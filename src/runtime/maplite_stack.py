@@ -15,12 +15,19 @@ moves with odometry only), ``variational`` (off: pure pursuit follows the route 
 
 Mission: the FSM's INTERSECTION sub-task caps the speed for left/right turns (``turn_speed``);
 stopped within ``goal_radius`` of the goal ends the mission (no replan around the block).
-``planning_latency`` delays a new path by the route planner's latency (the ablation of 3.4.4).
+Latency (3.3.4, the 'no smart replanning' ablation of 3.4.4): perception and planning run as one
+serial pipeline. A scan's path reaches the controller ``perception_latency`` plus the route
+planner's cost later: ``full_replan_latency`` when A* ran (100 ms on the car), else
+``fast_update_latency`` (1.5 ms). A scan that arrives while the pipeline is busy waits; a newer
+one replaces it (a queue of one, as a ROS subscriber keeps the latest), so a planner slower than
+the scan rate both delays every path and skips scans. All zero: paths apply at once.
 
 Faults degrade, never raise: no route -> stop; registration diverged or scan without road ->
 coast on odometry (counted) and slow to ``degraded_speed``; wheel-speed dropout longer than
 ``odom_timeout`` -> the EKF coasts and the car slows down; the vehicle's own cell off the segmented
-road -> slow down; any exception inside a step -> stop command, recorded in ``faults``.
+road -> slow down; the perceived road ending ahead (the goal point within ``road_end_distance``
+and short of the reference: a dead end the misplaced map leads into) -> stop before its end, counted;
+any exception inside a step -> stop command, recorded in ``faults``.
 """
 
 from __future__ import annotations
@@ -57,6 +64,9 @@ class StackParams:
     turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
     odom_timeout: float = 0.5          # ours: wheel-speed silence that counts as a dropout (s)
     diverged_slow_after: int = 5       # ours: consecutive failed registrations before slowing
+    road_end_distance: float = 8.0     # ours: goal point nearer than this (= lookahead) and ...
+    road_end_gap: float = 5.0          # ours: ... farther than this from r_n: the road ends, stop ...
+    road_end_margin: float = 3.0       # ours: ... this far before the goal point (it lies on the road's edge)
     steer_pid: tuple = (8.0, 0.0, 0.1) # 3.4.1 steering PID gains -> steering rate (ours)
     speed_pid: tuple = (1.5, 0.3, 0.0) # 3.4.1 speed PID gains -> acceleration (ours)
     max_steer_rate: float = 0.8        # ours (rad/s)
@@ -66,7 +76,9 @@ class StackParams:
     variational: bool = True           # 3.4.4 ablation 2 off
     smart_replanning: bool = True      # 3.4.4 ablation 4 off
     variational_every: int = 1         # ours: run the variational planner on every n-th scan
-    planning_latency: float = 0.0      # s from scan to new path (3.3.4: 100 ms full A*, 1.5 ms fast_update)
+    perception_latency: float = 0.0    # s per scan for registration + variational planner (ours: 0 = instant)
+    fast_update_latency: float = 0.0   # s when only fast_update ran (3.3.4: 1.5 ms; 0 = instant)
+    full_replan_latency: float = 0.0   # s when A* ran (3.3.4: 100 ms; 0 = instant)
     wheel_speed_var: float = 0.05 ** 2 # ours: EKF measurement variances
     yaw_rate_var: float = 0.01 ** 2    # ours
     speed: SpeedLimits = field(default_factory=SpeedLimits)
@@ -115,19 +127,23 @@ class MapLiteStack:
         self.speed_pid = PID(*self.p.speed_pid, u_min=-self.p.max_brake, u_max=self.p.max_accel)
         self.path_odom: np.ndarray | None = None     # what pure pursuit follows, odometry frame
         self.route_odom: np.ndarray | None = None
+        self.stop_odom: np.ndarray | None = None     # where the perceived road ends (odometry frame)
         self.last_scan_odom = self.ekf.pose
         self.last_wheel_t = t0
         self.t = t0
         self.failed_registrations = 0
         self.off_road = False
         self._planned = False
-        self._pending: list = []
+        self._pending: list = []       # (time the path reaches the controller, path)
+        self._waiting = None           # newest scan waiting for the busy pipeline
+        self._busy_until = -np.inf
         self.delta_cmd = 0.0
         self.v_cmd = 0.0
         self.status: dict = {}
         self.faults: list[str] = []
         self.counts = {"scans": 0, "registration_ok": 0, "registration_coast": 0, "variational_none": 0,
-                       "no_route": 0, "dropout_ticks": 0}
+                       "no_route": 0, "dropout_ticks": 0, "scans_skipped": 0,
+                       "road_end": 0}
 
     # ---- mission -------------------------------------------------------------------------
     def set_goal(self, goal_map) -> bool:
@@ -168,20 +184,45 @@ class MapLiteStack:
             self.faults.append(f"t={t:.2f} scan: {type(exc).__name__}: {exc}")
             self.path_odom = None
 
+    @property
+    def _latency_modelled(self) -> bool:
+        p = self.p
+        return p.perception_latency > 0 or p.fast_update_latency > 0 or p.full_replan_latency > 0
+
     def _on_scan(self, t, points, labels) -> None:
         self.counts["scans"] += 1
-        if self.p.planning_latency > 0:
-            # the path computed now reaches the controller only after the planning latency
-            before = self.path_odom
-            self._plan_scan(t, points, labels)
-            self._pending.append((t + self.p.planning_latency, self.path_odom))
-            self.path_odom = before
-            return
-        self._plan_scan(t, points, labels)
-
-    def _plan_scan(self, t, points, labels) -> None:
         self.ekf.predict_to(t)
-        odom = self.ekf.pose
+        job = (t, self.ekf.pose, points, labels)      # the scan with the odometry pose at its time
+        if not self._latency_modelled:
+            self._plan_scan(*job)
+            return
+        self._deliver(t)
+        if t >= self._busy_until:
+            self._run_pipeline(job, t)
+        else:
+            self.counts["scans_skipped"] += self._waiting is not None
+            self._waiting = job
+
+    def _run_pipeline(self, job, t_start: float) -> None:
+        """Process one scan now; its path reaches the controller when the compute time is over."""
+        before, astar = self.path_odom, self.replanner.stats["astar"]
+        self._plan_scan(*job)
+        full = self.replanner.stats["astar"] > astar
+        compute = self.p.perception_latency + (self.p.full_replan_latency if full else self.p.fast_update_latency)
+        self._busy_until = t_start + compute
+        self._pending.append((self._busy_until, self.path_odom))
+        self.path_odom = before
+
+    def _deliver(self, t: float) -> None:
+        while True:
+            while self._pending and self._pending[0][0] <= t:
+                self.path_odom = self._pending.pop(0)[1]
+            if self._waiting is None or self._busy_until > t:
+                return
+            job, self._waiting = self._waiting, None
+            self._run_pipeline(job, max(self._busy_until, job[0]))
+
+    def _plan_scan(self, t, odom, points, labels) -> None:
         delta = between(self.last_scan_odom, odom)
         if self.p.registration:
             res = self.registration.update(delta, points, labels)
@@ -199,11 +240,17 @@ class MapLiteStack:
         if self.mission.goal is None or self.mission.state in (WAIT_GOAL, ARRIVED):
             self.path_odom = None
             return
-        remaining = self.mission.remaining(self.replanner.route)
-        if remaining is not None and remaining < self.mission.goal_radius and abs(self.ekf.x[3]) < self.mission.stopped_speed:
-            self.mission.state = ARRIVED       # stopped at the goal: no replan around the block
-            self.path_odom = None
-            return
+        route = self.replanner.route
+        remaining = self.mission.remaining(route)
+        # within goal_radius of the goal's point on the road (the route's end): stop here. Without
+        # this a full replan after a small overshoot would send the car round the block.
+        at_goal = route is not None and np.linalg.norm(pose_map[:2] - route.points[-1]) < self.mission.goal_radius
+        if at_goal or (remaining is not None and remaining < self.mission.goal_radius):
+            if abs(self.ekf.x[3]) < self.mission.stopped_speed:
+                self.mission.state = ARRIVED   # stopped at the goal: no replan around the block
+            if at_goal or abs(self.ekf.x[3]) < self.mission.stopped_speed:
+                self.path_odom = None          # no path: the controller brakes to a stop
+                return
         route_odom, status = self.replanner.step(self.mission.goal, pose_map, T)
         self.status["route"] = status
         if status in ("planned", "replanned"):
@@ -227,7 +274,13 @@ class MapLiteStack:
             plan = self.variational.plan(points, labels, ref_vehicle)
             if plan is None:
                 self.counts["variational_none"] += 1
-        if plan is not None:
+        self.stop_odom = None
+        if plan is not None and self._road_ends(plan, ref_vehicle):
+            self.counts["road_end"] += 1
+            self.path_odom = transform_points(odom, plan.path)       # no tail: stop at the road's end
+            self.stop_odom = transform_points(odom, plan.goal[None])[0]
+            self._planned = True
+        elif plan is not None:
             # continue along the route beyond the local goal, shifted to start at it, so the
             # lookahead never runs out and the path has no step where plan and route meet
             j = int(np.argmin(np.linalg.norm(ref_vehicle - plan.goal, axis=1)))
@@ -237,6 +290,16 @@ class MapLiteStack:
             self._planned = True
         else:
             self.path_odom = route_odom
+
+    def _road_ends(self, plan, ref_vehicle) -> bool:
+        """The goal point is close although the reference goes on: no perceived road ahead."""
+        if np.linalg.norm(plan.goal) >= self.p.road_end_distance:
+            return False
+        r = np.linalg.norm(ref_vehicle, axis=1)
+        ahead = ref_vehicle[int(np.argmin(r)):]
+        r_n = ahead[min(int(np.searchsorted(np.cumsum(np.linalg.norm(np.diff(ahead, axis=0), axis=1)),
+                                            self.p.var.goal_range)), len(ahead) - 1)]
+        return bool(np.linalg.norm(r_n - plan.goal) > self.p.road_end_gap)
 
     def _own_cell_is_road(self, points, labels, radius: float = 2.0) -> bool:
         near = np.linalg.norm(points, axis=1) < radius + 3.0
@@ -256,8 +319,7 @@ class MapLiteStack:
     def _control(self, t, v_meas, steer_meas, dt):
         self.ekf.predict_to(t)
         self.t = t
-        while self._pending and self._pending[0][0] <= t:
-            self.path_odom = self._pending.pop(0)[1]
+        self._deliver(t)
         state = self.mission.state
         path = self.path_odom
         if path is None or state in (WAIT_GOAL, ARRIVED, STOPPED) or len(path) < 2:
@@ -270,6 +332,9 @@ class MapLiteStack:
             else:
                 self.delta_cmd = delta
                 remaining = self.mission.remaining(self.replanner.route)
+                if self.stop_odom is not None:
+                    ahead = float(to_frame(self.ekf.pose, self.stop_odom[None])[0, 0]) - self.p.road_end_margin
+                    remaining = ahead if remaining is None else min(remaining, ahead)
                 v = self.speed.command(local, max(v_meas, 0.0), dt, s_stop=remaining)
                 v = min(v, speed_law(delta, self.p.speed.v_max, self.p.alpha))
                 degraded = (t - self.last_wheel_t > self.p.odom_timeout

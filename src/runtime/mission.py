@@ -17,26 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from src.runtime.route_planner import Route
+from src.runtime.route_planner import Route, project_progress  # noqa: F401 - re-exported
 
 WAIT_GOAL, DRIVE, INTERSECTION, ARRIVED, STOPPED = "WAIT_GOAL", "DRIVE", "INTERSECTION", "ARRIVED", "STOPPED"
-
-
-def project_progress(route: Route, point, s_prev: float, back: float = 10.0, ahead: float = 60.0) -> tuple[float, float]:
-    """(arc length of the nearest route point within [s_prev - back, s_prev + ahead], distance to it)."""
-    p = route.points
-    lo = np.searchsorted(route.s, s_prev - back, side="left")
-    hi = np.searchsorted(route.s, s_prev + ahead, side="right")
-    lo, hi = max(lo - 1, 0), min(max(hi, lo + 2), len(p))
-    a, b = p[lo:hi - 1], p[lo + 1:hi]
-    if len(a) == 0:
-        return float(route.s[-1]), float(np.linalg.norm(p[-1] - point))
-    ab = b - a
-    L2 = np.maximum((ab ** 2).sum(1), 1e-12)
-    t = np.clip(((point - a) * ab).sum(1) / L2, 0, 1)
-    d = np.linalg.norm(a + t[:, None] * ab - point, axis=1)
-    i = int(np.argmin(d))
-    return float(route.s[lo + i] + t[i] * np.sqrt(L2[i])), float(d[i])
 
 
 def manoeuvre(route: Route, s_node: float, span: float = 10.0) -> str:
@@ -82,12 +65,16 @@ class MissionFSM:
             return self.state
         if self.state == STOPPED:
             self.state, self.reason = DRIVE, ""
-        self.progress, _ = project_progress(route, np.asarray(pose_map[:2]), self.progress)
+        self.progress, off = project_progress(route, np.asarray(pose_map[:2]), self.progress)
         remaining = route.length - self.progress
-        # intersections passed: node_s behind the vehicle by more than the radius
-        while self.next_node < len(route.nodes) and route.node_s[self.next_node] < self.progress - self.intersection_radius:
+        # intersections passed: node_s behind the vehicle by more than the radius, the vehicle on
+        # the route (a pose far off it, replanned on every scan, would pass nodes it never reached)
+        # and not the node just counted (a replanned route can start before it)
+        while (off <= self.intersection_radius and self.next_node < len(route.nodes)
+               and route.node_s[self.next_node] < self.progress - self.intersection_radius):
             node = route.nodes[self.next_node]
-            if intersection_nodes is None or node in intersection_nodes:
+            counted = bool(self.traversals) and self.traversals[-1][0] == node
+            if (intersection_nodes is None or node in intersection_nodes) and not counted:
                 self.traversals.append((node, manoeuvre(route, route.node_s[self.next_node])))
             self.next_node += 1
         self.state = DRIVE

@@ -10,6 +10,12 @@ the stored route with the newest registration (the path is kept in the map frame
 a rigid transform of its points: no graph search) and only if the vehicle is farther than
 ``recalculate_threshold`` from it does A* run again.
 
+Start edge of a full replan (A* while a route exists, e.g. the 'no smart replanning' ablation):
+projecting the pose afresh near an intersection can snap it onto a side road and turn the car off
+its route. As a real planner does, a vehicle still on its route (within the threshold, heading
+along it) starts the new search from the route's own edge at its current progress, in the route's
+direction; only a vehicle that has left the route is projected with its pose and heading.
+
 Faults: a goal farther than ``goal_tolerance`` from every edge (off the graph), or a goal in
 another component / behind one-way streets (unreachable), gives ``RouteError`` from ``plan`` and
 an empty route with a status from ``FastReplanner.step``: the mission then stops.
@@ -47,6 +53,25 @@ class Route:
     node_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     edges: list = field(default_factory=list)        # (edge_id, forward) in order
     length: float = 0.0
+    point_edge: np.ndarray = field(default_factory=lambda: np.zeros(0, int))   # (N,) edge id under each point
+    point_fwd: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))   # (N,) driven u -> v there
+
+
+def project_progress(route: Route, point, s_prev: float, back: float = 10.0, ahead: float = 60.0) -> tuple[float, float]:
+    """(arc length of the nearest route point within [s_prev - back, s_prev + ahead], distance to it)."""
+    p = route.points
+    lo = np.searchsorted(route.s, s_prev - back, side="left")
+    hi = np.searchsorted(route.s, s_prev + ahead, side="right")
+    lo, hi = max(lo - 1, 0), min(max(hi, lo + 2), len(p))
+    a, b = p[lo:hi - 1], p[lo + 1:hi]
+    if len(a) == 0:
+        return float(route.s[-1]), float(np.linalg.norm(p[-1] - point))
+    ab = b - a
+    L2 = np.maximum((ab ** 2).sum(1), 1e-12)
+    t = np.clip(((point - a) * ab).sum(1) / L2, 0, 1)
+    d = np.linalg.norm(a + t[:, None] * ab - point, axis=1)
+    i = int(np.argmin(d))
+    return float(route.s[lo + i] + t[i] * np.sqrt(L2[i])), float(d[i])
 
 
 def _cumlen(p: np.ndarray) -> np.ndarray:
@@ -78,13 +103,19 @@ class RoadGraph:
         self.seg_edge = np.concatenate(seg_edge)
         self.seg_s0 = np.concatenate(seg_s0)
 
-    def project(self, point, heading: float | None = None, heading_weight: float = 5.0) -> EdgeProjection:
-        """Nearest edge point; with a heading, edges across it are penalised (m per unit 1-|cos|)."""
+    def project(self, point, heading: float | None = None, heading_weight: float = 5.0,
+                edge_id: int | None = None) -> EdgeProjection:
+        """Nearest edge point; with a heading, edges across it are penalised (m per unit 1-|cos|);
+        with ``edge_id``, the nearest point of that edge only."""
         p = np.asarray(point, dtype=float)
-        ab = self.seg_b - self.seg_a
+        sel = np.flatnonzero(self.seg_edge == edge_id) if edge_id is not None else slice(None)
+        seg_a, seg_b = self.seg_a[sel], self.seg_b[sel]
+        if len(seg_a) == 0:
+            raise RouteError(f"edge {edge_id} is not in the road graph")
+        ab = seg_b - seg_a
         L2 = np.maximum((ab ** 2).sum(1), 1e-12)
-        t = np.clip(((p - self.seg_a) * ab).sum(1) / L2, 0.0, 1.0)
-        foot = self.seg_a + t[:, None] * ab
+        t = np.clip(((p - seg_a) * ab).sum(1) / L2, 0.0, 1.0)
+        foot = seg_a + t[:, None] * ab
         d = np.linalg.norm(foot - p, axis=1)
         score = d
         if heading is not None:
@@ -92,7 +123,8 @@ class RoadGraph:
             score = d + heading_weight * (1 - np.abs(u @ np.array([np.cos(heading), np.sin(heading)])))
         i = int(np.argmin(score))
         tangent = ab[i] / np.sqrt(L2[i])
-        return EdgeProjection(int(self.seg_edge[i]), float(self.seg_s0[i] + t[i] * np.sqrt(L2[i])), float(d[i]), tangent)
+        return EdgeProjection(int(self.seg_edge[sel][i]), float(self.seg_s0[sel][i] + t[i] * np.sqrt(L2[i])),
+                              float(d[i]), tangent)
 
     # ---- A* ------------------------------------------------------------------------------
     def astar(self, sources: dict[int, float], targets: dict[int, float]) -> tuple[list[int], float]:
@@ -137,17 +169,28 @@ class RoadGraph:
                 best = (w, eid, fwd)
         return best[1], best[2]
 
-    def plan(self, start, start_heading: float, goal, goal_tolerance: float = 30.0) -> Route:
-        """Shortest route (A*, Euclidean weights) from a pose to a goal point, both in the map frame."""
+    def plan(self, start, start_heading: float, goal, goal_tolerance: float = 30.0,
+             start_edge: tuple[int, bool] | None = None) -> Route:
+        """Shortest route (A*, Euclidean weights) from a pose to a goal point, both in the map frame.
+
+        ``start_edge`` = (edge id, forward) fixes the start edge and its driving direction (the
+        current route's edge under the vehicle); otherwise the pose is projected with its heading.
+        """
         gp = self.project(goal)
         if gp.distance > goal_tolerance:
             raise RouteError(f"goal {np.round(goal, 1).tolist()} is {gp.distance:.1f} m from the road graph "
                              f"(more than goal_tolerance {goal_tolerance} m)")
-        sp = self.project(start, start_heading)
-        se, ge = self.map.edges[sp.edge_id], self.map.edges[gp.edge_id]
-        heading_vec = np.array([np.cos(start_heading), np.sin(start_heading)])
-        # drive the start edge in the direction the vehicle faces; on a one-way, its own direction
-        allowed_fwd = bool(float(sp.tangent @ heading_vec) >= 0) or se.oneway
+        if start_edge is not None:
+            sp = self.project(start, edge_id=int(start_edge[0]))
+            se = self.map.edges[sp.edge_id]
+            allowed_fwd = bool(start_edge[1])
+        else:
+            sp = self.project(start, start_heading)
+            se = self.map.edges[sp.edge_id]
+            heading_vec = np.array([np.cos(start_heading), np.sin(start_heading)])
+            # drive the start edge in the direction the vehicle faces; on a one-way, its own direction
+            allowed_fwd = bool(float(sp.tangent @ heading_vec) >= 0) or se.oneway
+        ge = self.map.edges[gp.edge_id]
         Ls, Lg = self.lengths[se.id], self.lengths[ge.id]
         # same edge, goal ahead: no graph search
         if se.id == ge.id and ((allowed_fwd and gp.s >= sp.s) or (not allowed_fwd and gp.s <= sp.s)):
@@ -167,7 +210,7 @@ class RoadGraph:
         return self._build(pieces, nodes)
 
     def _build(self, pieces, nodes) -> Route:
-        pts, node_s, edges = [], [], []
+        pts, node_s, edges, ends = [], [], [], []
         for k, (eid, fwd, s0, s1) in enumerate(pieces):
             poly = self.map.edges[eid].polyline
             seg = _slice(poly, s0, s1)
@@ -177,16 +220,23 @@ class RoadGraph:
                 seg = seg[1:] if np.linalg.norm(seg[0] - pts[-1][-1]) < 1e-6 else seg
             pts.append(seg)
             edges.append((eid, fwd))
+            ends.append(_cumlen(np.concatenate(pts))[-1])      # arc length where this piece ends
         p = np.concatenate(pts) if pts else np.zeros((0, 2))
         if len(p) < 2:
             p = np.concatenate([p, p]) if len(p) else p
+            q = np.zeros(len(p))
         else:
             p = resample_polyline(p, self.waypoint_step)   # dense waypoints for the local planners
+            q = np.linspace(0.0, ends[-1], len(p))          # resample_polyline's arc-length stations
         s = _cumlen(p) if len(p) else np.zeros(0)
         for n in nodes:
             d = np.linalg.norm(p - self.xy[n], axis=1)
             node_s.append(s[int(np.argmin(d))])
-        return Route(p, s, list(nodes), np.array(node_s), edges, float(s[-1]) if len(s) else 0.0)
+        k = np.minimum(np.searchsorted(np.array(ends), q - 1e-9, side="left"), max(len(edges) - 1, 0))
+        point_edge = np.array([edges[i][0] for i in k], dtype=int) if edges else np.zeros(len(p), int)
+        point_fwd = np.array([edges[i][1] for i in k], dtype=bool) if edges else np.ones(len(p), bool)
+        return Route(p, s, list(nodes), np.array(node_s), edges, float(s[-1]) if len(s) else 0.0,
+                     point_edge, point_fwd)
 
 
 def _slice(poly: np.ndarray, s0: float, s1: float) -> np.ndarray:
@@ -230,25 +280,45 @@ class FastReplanner:
         self.goal_tolerance = goal_tolerance
         self.smart = smart
         self.route: Route | None = None
-        self.stats = {"astar": 0, "fast_update": 0, "failed": 0}
+        self.progress = 0.0          # vehicle's arc length along ``route``
+        self.stats = {"astar": 0, "fast_update": 0, "failed": 0, "start_on_route": 0}
 
     def reset(self) -> None:
         self.route = None
+        self.progress = 0.0
 
-    def _astar(self, pose_map, goal) -> Route | None:
+    def start_edge(self, pose_map) -> tuple[int, bool] | None:
+        """The current route's (edge, direction) under the vehicle, if it is still on the route
+        (within the threshold at its progress, heading within 90 degrees of the route's)."""
+        r = self.route
+        if r is None or len(r.point_edge) != len(r.points) or len(r.points) < 2:
+            return None
+        s, d = project_progress(r, np.asarray(pose_map[:2], dtype=float), self.progress)
+        i = int(np.clip(np.searchsorted(r.s, s, side="right") - 1, 0, len(r.points) - 2))
+        tangent = r.points[i + 1] - r.points[i]
+        along = float(tangent @ np.array([np.cos(pose_map[2]), np.sin(pose_map[2])]))
+        if d > self.recalculate_threshold or along <= 0:
+            return None
+        return int(r.point_edge[i]), bool(r.point_fwd[i])
+
+    def _astar(self, pose_map, goal, keep_edge: bool) -> Route | None:
         self.stats["astar"] += 1
-        self.route = self.graph.plan(pose_map[:2], pose_map[2], goal, self.goal_tolerance)
+        edge = self.start_edge(pose_map) if keep_edge else None
+        self.stats["start_on_route"] += edge is not None
+        self.route = self.graph.plan(pose_map[:2], pose_map[2], goal, self.goal_tolerance, start_edge=edge)
+        self.progress = 0.0
         return self.route
 
     def step(self, goal, pose_map, map_to_frame) -> tuple[np.ndarray | None, str]:
         try:
             if self.route is None or not self.smart:
-                self._astar(pose_map, goal)
+                self._astar(pose_map, goal, keep_edge=True)
                 return fast_update(self.route, map_to_frame), "planned"
             self.stats["fast_update"] += 1
             path = fast_update(self.route, map_to_frame)
+            self.progress, _ = project_progress(self.route, np.asarray(pose_map[:2], dtype=float), self.progress)
             if distance_to_path(np.asarray(pose_map[:2]), self.route.points) > self.recalculate_threshold:
-                self._astar(pose_map, goal)
+                self._astar(pose_map, goal, keep_edge=False)
                 return fast_update(self.route, map_to_frame), "replanned"
             return path, "fast_update"
         except RouteError as exc:

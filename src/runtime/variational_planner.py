@@ -20,7 +20,10 @@ distance squared would instead be zero on the road edge, so J_d uses d_c(x) = ma
 (ours): zero for points at least r_c inside the road, quadratic towards and beyond its edge.
 
 Road free space (ours): road/off-road point counts are histogrammed on the grid and smoothed; a
-cell is road where the smoothed road count exceeds the off-road count. With too few road points
+cell is road where the smoothed road count exceeds the off-road count. Only road components that
+come within ``reach_radius`` of the vehicle are kept: where returns are sparse, a few false-positive
+road labels make islands of "road" off the road, and a far-off reference (the map misplaced) would
+otherwise put the goal point on one. With too few road points
 the planner returns None (the stack then follows the reference and slows down).
 """
 
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
-from scipy.ndimage import distance_transform_edt, gaussian_filter
+from scipy.ndimage import distance_transform_edt, gaussian_filter, label
 from scipy.optimize import minimize
 
 
@@ -45,6 +48,7 @@ class VariationalParams:
     n_ctrl: int = 6                # ours: B-spline control points (first two and last fixed)
     k: int = 24                    # ours: spline samples in the costs
     smooth_cells: float = 1.5      # ours: smoothing of the point counts (cells)
+    reach_radius: float = 4.5      # ours: road components must come this close to the vehicle (lidar min range 2.5 m + 2 m)
     min_road_points: int = 30      # ours
     max_iter: int = 20             # ours: L-BFGS-B iterations (budget: <= 50 ms per plan)
     max_fun: int = 40              # ours: cost evaluations
@@ -72,10 +76,25 @@ class RoadGrid:
         off, _, _ = np.histogram2d(points[~labels, 1], points[~labels, 0], bins=[edges, edges])
         road = gaussian_filter(road, p.smooth_cells)
         off = gaussian_filter(off, p.smooth_cells)
-        self.road = road > np.maximum(off, 1e-3)
+        self.road = self._reachable(road > np.maximum(off, 1e-3), p.reach_radius)
         inside = distance_transform_edt(self.road) * p.cell
         outside = distance_transform_edt(~self.road) * p.cell
         self.sdf = (outside - inside).astype(float)      # rows = y, cols = x
+
+    def _reachable(self, road: np.ndarray, radius: float) -> np.ndarray:
+        """The road components within ``radius`` of the vehicle (else the nearest one)."""
+        comp, n = label(road, structure=np.ones((3, 3)))
+        if n <= 1:
+            return road
+        c = self.lo[0] + (np.arange(self.n) + 0.5) * self.cell
+        r = np.hypot(c[None, :], c[:, None])                 # rows = y, cols = x
+        near = np.full(n + 1, np.inf)
+        np.minimum.at(near, comp[road], r[road])
+        keep = near <= radius
+        keep[0] = False
+        if not keep.any():
+            keep[int(np.argmin(near[1:])) + 1] = True
+        return keep[comp]
 
     def lookup(self, pts: np.ndarray) -> np.ndarray:
         f = (pts - self.lo) / self.cell - 0.5
@@ -95,11 +114,23 @@ class RoadGrid:
 
 
 def clip_reference(ref: np.ndarray, max_range: float) -> np.ndarray:
-    """The reference from its point nearest the vehicle forward, until it leaves ``max_range``."""
+    """The reference from its point nearest the vehicle forward, until it leaves ``max_range``.
+
+    A reference that lies wholly outside the range (the map far off, e.g. with registration
+    disabled) still gives a direction: its point ``max_range`` of arc beyond the nearest one,
+    pulled onto the range circle, becomes r_n, so the goal point stays on the perceived road
+    in the route's direction instead of the planner giving up.
+    """
     if ref is None or len(ref) < 2:
         return np.zeros((0, 2))
     r = np.linalg.norm(ref, axis=1)
     i0 = int(np.argmin(r))
+    if r[i0] > max_range:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref[i0:], axis=0), axis=1))])
+        j = i0 + min(int(np.searchsorted(s, max_range)), len(s) - 1)
+        far = ref[j] * (max_range / max(r[j], 1e-9))
+        near = ref[i0] * (max_range / r[i0])
+        return np.array([near, far]) if np.linalg.norm(far - near) > 1e-6 else np.zeros((0, 2))
     out = [ref[i0]]
     for q in ref[i0 + 1:]:
         if np.linalg.norm(q) > max_range:

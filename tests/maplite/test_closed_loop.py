@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from src.estimators.se2 import to_frame
 from src.runtime.maplite_stack import MapLiteStack, StackParams
 from src.runtime.mission import STOPPED, WAIT_GOAL
 from src.sim.maplite.closed_loop import Scenario, SimParams, drive, start_pose_towards
@@ -89,3 +90,63 @@ def test_dropout_window_in_closed_loop(scenario):
     log = drive(scenario, start, [goal], StackParams.from_dict(FAST), sim=sim, sensors=SensorParams(n_points=1000),
                 seed=2, max_time=8.0)
     assert log.counts["dropout_ticks"] > 0 and not log.faults and not log.interventions
+
+
+def _delivery_times(scenario, smart: bool):
+    """Tick at 100 Hz, scan at 10 Hz from t = 0.1 s; times at which a new path reaches the controller."""
+    start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([150.0, 100.0]))
+    p = StackParams(smart_replanning=smart, full_replan_latency=0.1, fast_update_latency=0.0,
+                    perception_latency=0.03)
+    stack = MapLiteStack(scenario.map, start, p, distance_map=scenario.dmap, graph=scenario.graph)
+    assert stack.set_goal([150.0, 100.0])
+    rng = np.random.default_rng(0)
+    times, last = [], None
+    for k in range(1, 121):
+        t = k / 100
+        stack.on_wheel_speed(t, 0.0)
+        stack.on_imu(t, 0.0)
+        if k % 10 == 0:
+            pts = rng.uniform(-25, 25, (600, 2))
+            stack.on_scan(t, pts, np.abs(pts[:, 1]) < 3)
+            if k == 10:
+                assert stack.path_odom is None          # computed, but not delivered yet
+        stack.control(t, 0.0, 0.0, 0.01)
+        if stack.path_odom is not None and stack.path_odom is not last:
+            times.append(t)
+            last = stack.path_odom
+    return np.array(times), stack
+
+
+def test_latency_model_delays_paths_and_skips_scans_when_the_planner_is_slow(scenario):
+    # A* on every scan: 100 + 30 ms per scan > the 100 ms scan period -> a path every 130 ms
+    times, stack = _delivery_times(scenario, smart=False)
+    assert times[0] == pytest.approx(0.1 + 0.13, abs=0.011)
+    assert np.allclose(np.diff(times), 0.13, atol=0.011)
+    assert stack.counts["scans_skipped"] >= 1 and stack.replanner.stats["astar"] == len(times) + 1
+    # fast_update: only the first plan pays for A*, then every scan's path comes 30 ms after it
+    times, stack = _delivery_times(scenario, smart=True)
+    assert times[0] == pytest.approx(0.23, abs=0.011)
+    lag = times[2:] - np.round(times[2:] - 0.03, 1)
+    assert np.allclose(lag, 0.03, atol=0.011) and stack.counts["scans_skipped"] == 0
+    assert stack.replanner.stats["astar"] == 1 and len(times) == 12 - 1
+
+
+def test_perceived_road_ending_ahead_stops_the_car(scenario):
+    """A dead end 7 m ahead while the route goes on: no tail beyond the plan, stop before the end."""
+    start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([150.0, 100.0]))
+    stack = MapLiteStack(scenario.map, start, StackParams(registration=False), distance_map=scenario.dmap,
+                         graph=scenario.graph)
+    assert stack.set_goal([150.0, 100.0])
+    rng = np.random.default_rng(3)
+    for k in range(1, 4):
+        t = 0.1 * k
+        stack.on_wheel_speed(t, 3.0)
+        stack.on_imu(t, 0.0)
+        pts = rng.uniform(-25, 25, (1500, 2))
+        stack.on_scan(t, pts, (np.abs(pts[:, 1]) < 3) & (pts[:, 0] < 7.0 - 0.3 * k))
+        stack.control(t, 3.0, 0.0, 0.05)
+    assert stack.counts["road_end"] >= 1 and stack.stop_odom is not None
+    local = to_frame(stack.ekf.pose, stack.path_odom)
+    assert local[:, 0].max() < 8.0                                    # the path ends at the road's end
+    ahead = float(to_frame(stack.ekf.pose, stack.stop_odom[None])[0, 0]) - stack.p.road_end_margin
+    assert stack.v_cmd <= np.sqrt(2 * stack.p.speed.a_decel * max(ahead, 0.0)) + 1e-9 and not stack.faults

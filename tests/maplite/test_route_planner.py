@@ -104,3 +104,50 @@ def test_mission_fsm_sequence(grid_map):
     fsm2.fail("no_route")
     assert fsm2.state == STOPPED and fsm2.update(None, [0, 0, 0], 0.0) == STOPPED
     assert manoeuvre(route, route.node_s[list(route.nodes).index(2)]) == "left"
+
+
+def test_route_records_the_edge_under_each_point(grid_map):
+    g = RoadGraph(grid_map)
+    r = g.plan([10.0, 0.0], 0.0, [200.0, 150.0])                # east on 0-1, 1-2, north on 2-5, 5-8
+    assert len(r.point_edge) == len(r.points) and r.point_fwd.all()
+    changes = r.point_edge[np.r_[True, np.diff(r.point_edge) != 0]].tolist()
+    assert changes == [e for e, _ in r.edges] and len(changes) == 4
+    assert r.point_edge[np.searchsorted(r.s, 50.0)] == r.edges[0][0]     # x = 60 lies on edge 0-1
+
+
+def test_full_replan_starts_on_the_route_edge_not_a_side_road(grid_map):
+    """Just past intersection 1 with a registration that puts the car 5 m left and 0.3 rad off:
+    projecting afresh snaps onto the side road 1-4 (a 245 m detour); the full replan instead starts
+    from the route's own edge at the vehicle's progress (49 m to the goal)."""
+    g = RoadGraph(grid_map)
+    goal = np.array([150.0, 0.0])
+    noisy = np.array([101.0, 5.0, 0.3])
+    assert g.plan(noisy[:2], noisy[2], goal).length == pytest.approx(245.0)   # the old rule: 4, 5, 2, back
+    rp = FastReplanner(g, smart=False)
+    rp.step(goal, np.array([60.0, 0.0, 0.0]), np.zeros(3))
+    _, status = rp.step(goal, noisy, np.zeros(3))
+    assert status == "planned" and rp.stats["astar"] == 2 and rp.stats["start_on_route"] == 1
+    assert rp.route.length == pytest.approx(49.0, abs=1e-6) and rp.route.edges[0][1]
+    # facing back along the route or farther than the threshold from it: projected afresh
+    rp2 = FastReplanner(g, smart=False)
+    rp2.step(goal, np.array([60.0, 0.0, 0.0]), np.zeros(3))
+    assert rp2.start_edge(np.array([101.0, 5.0, np.pi])) is None
+    assert rp2.start_edge(np.array([101.0, 20.0, 0.0])) is None
+    assert rp2.start_edge(np.array([70.0, 2.0, 0.1])) == (rp2.route.edges[0][0], True)
+
+
+def test_mission_counts_no_traversal_far_off_the_route_or_twice(grid_map):
+    g = RoadGraph(grid_map)
+    route = g.plan([10.0, 0.0], 0.0, [200.0, 150.0])
+    fsm = MissionFSM()
+    fsm.set_goal([200.0, 150.0])
+    for x in np.arange(10.0, 170.0, 2.0):                      # 20 m beside the route: not on it
+        fsm.update(route, [x, 20.0, 0.0], 5.0, {1, 2, 5})
+    assert fsm.traversals == []
+    fsm.set_goal([200.0, 150.0])
+    for x in np.arange(10.0, 130.0, 2.0):
+        fsm.update(route, [x, 0.0, 0.0], 5.0, {1, 2, 5})
+    fsm.new_route()                                            # replanned from behind node 1
+    for x in np.arange(90.0, 130.0, 2.0):
+        fsm.update(route, [x, 0.0, 0.0], 5.0, {1, 2, 5})
+    assert [n for n, _ in fsm.traversals] == [1]

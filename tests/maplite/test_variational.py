@@ -54,3 +54,28 @@ def test_no_road_or_no_reference_returns_none():
     assert vp.plan(pts, np.zeros(len(pts), bool), [[0, 0], [10, 0]]) is None
     assert vp.plan(pts, lab, np.zeros((0, 2))) is None
     assert clip_reference(np.array([[0.0, 0.0], [10.0, 0.0], [40.0, 0.0]]), 22.0).shape == (2, 2)
+
+
+def test_reference_far_off_the_road_still_plans_on_the_perceived_road():
+    """Map 40 m to the left of the true road (no registration): the reference is wholly beyond the
+    range, yet the plan stays on the perceived road (centre y = 0) heading its way."""
+    pts, lab = road_scan(centre_y=0.0)
+    ref = np.stack([np.linspace(-10, 60, 71), np.full(71, 40.0)], 1)
+    clipped = clip_reference(ref, 22.0)
+    assert clipped.shape == (2, 2) and np.allclose(np.linalg.norm(clipped, axis=1), 22.0)
+    assert clipped[1, 0] > clipped[0, 0]                               # keeps the route's direction
+    plan = VariationalPlanner().plan(pts, lab, ref)
+    assert plan is not None and plan.goal[0] > 10.0
+    assert np.max(np.abs(plan.path[:, 1])) < 3.0 - 0.5                 # inside the 6 m road
+
+
+def test_false_positive_islands_off_the_road_are_not_free_space():
+    pts, lab = road_scan(centre_y=0.0)
+    island = (np.abs(pts[:, 0] - 12.0) < 1.5) & (np.abs(pts[:, 1] + 16.0) < 1.5)    # 16 m right of the road
+    lab = lab | island
+    g = RoadGrid(pts, lab, VariationalParams())
+    assert g.lookup(np.array([[12.0, -16.0]]))[0] > 5.0                # not road: unreachable from the car
+    assert g.lookup(np.array([[12.0, 0.0]]))[0] < -2.0
+    ref = np.stack([np.linspace(0, 40, 41), np.full(41, -16.0)], 1)   # the reference runs over the island
+    plan = VariationalPlanner().plan(pts, lab, ref)
+    assert abs(plan.goal[1]) < 3.0

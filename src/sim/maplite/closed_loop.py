@@ -163,10 +163,11 @@ class RunLog:
 def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | None = None,
           sim: SimParams | None = None, sensors: SensorParams | None = None, vehicle: VehicleParams | None = None,
           seed: int = 0, driver: str = "maplite", min_km: float | None = None, goal_sampler=None,
-          max_time: float = 1e9) -> RunLog:
+          max_time: float = 1e9, min_intersections: int = 0) -> RunLog:
     """Drive from ``start_pose`` (true world frame) through ``goals`` (map-frame points).
 
-    ``goal_sampler(rng, pose_map) -> goal`` continues with random goals until ``min_km`` is driven.
+    ``goal_sampler(rng, pose_map) -> goal`` continues with random goals until ``min_km`` is driven
+    and ``min_intersections`` intersections are traversed.
     """
     params = params or StackParams()
     sim = sim or SimParams()
@@ -218,7 +219,8 @@ def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | Non
         else:
             log.goals_failed += 1
         goal_i += 1
-        if goal_i >= len(goals) and goal_sampler is not None and (min_km is None or log.distance_m / 1000 < min_km):
+        more = (min_km is None or log.distance_m / 1000 < min_km) or len(log.traversals) < min_intersections
+        if goal_i >= len(goals) and goal_sampler is not None and more:
             goals.append(goal_sampler(rng, stack.map_pose() if stack is not None else veh.pose))
         while goal_i < len(goals) and not start_goal():
             log.goals_failed += 1

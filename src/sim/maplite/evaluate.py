@@ -8,8 +8,10 @@
   ablations of 3.4.4; Fig. 3-5 (map RMSE before/after registration over time); the random-
   destination test (>= 16 km, >= 100 intersections); a picture of one run; ``maplite.json``.
 
-The ablation 'no_smart_replanning' replans with A* on every map update and, as on the car, pays
-the planning latency of 3.3.4 (100 ms instead of 1.5 ms) before a new path reaches the controller.
+Every MapLite configuration runs with the same latency model (StackParams: perception, then
+100 ms when A* ran or 1.5 ms for fast_update, 3.3.4, in a serial pipeline that skips scans when
+busy); the ablation 'no_smart_replanning' runs A* on every map update, so it pays 100 ms on every
+scan, falls behind the 10 Hz lidar and drives on older paths.
 """
 
 from __future__ import annotations
@@ -81,8 +83,14 @@ def load_scenario(scenario_cfg: dict, seed: int) -> tuple[Scenario, dict]:
     return sc, parts
 
 
-def pick_test_route(sc: Scenario, rng, length=(1000.0, 1500.0), min_intersections=8, tries=400):
-    """A route of the given length with the most intersections among random node pairs."""
+def pick_test_route(sc: Scenario, rng, length=(1000.0, 1500.0), min_intersections=8, tries=400,
+                    start_offset: float = 30.0):
+    """A route of the given length with the most intersections among random node pairs.
+
+    The start is moved ``start_offset`` m along the route (ours): a node is often an intersection
+    and the thesis's test route starts on a road, not inside a junction, where the first seconds
+    (GPS-only map pose, registration still converging) would coincide with a sharp turn.
+    """
     ids = list(sc.map.nodes)
     best = None
     for _ in range(tries):
@@ -102,7 +110,15 @@ def pick_test_route(sc: Scenario, rng, length=(1000.0, 1500.0), min_intersection
             break
     if best is None:
         raise RouteError(f"no route of {length} m found on {sc.map.source}")
-    return best
+    start, pb, r, _ = best
+    if start_offset > 0 and r.length > 2 * start_offset:
+        i = int(np.searchsorted(r.s, start_offset))
+        d = r.points[i + 5] - r.points[i]
+        r = sc.graph.plan(r.points[i], float(np.arctan2(d[1], d[0])), pb)       # on along the same route
+        true = sc.true_route(r.points, 1.0)
+        d = true[5] - true[0]
+        start = np.array([true[0, 0], true[0, 1], np.arctan2(d[1], d[0])])
+    return start, pb, r, sum(1 for n in r.nodes if n in sc.intersections)
 
 
 def path_rmse(path: np.ndarray, reference: np.ndarray) -> float:
@@ -176,18 +192,21 @@ def plot_run(sc: Scenario, log: RunLog, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def plot_rmse(log: RunLog, path: Path) -> None:
+def plot_rmse(log: RunLog, path: Path, t_max: float = 380.0) -> None:
+    """Fig. 3-5 over the first ``t_max`` s of driving (the thesis shows 380 s), log scale."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    t = np.array(log.rmse_t)
+    k = t <= t_max
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(log.rmse_t, log.rmse_before, "b-", label="odometry only (before registration)")
-    ax.plot(log.rmse_t, log.rmse_after, "g-", label="after topometric registration")
+    ax.semilogy(t[k], np.array(log.rmse_before)[k], "b-", label="odometry only (before registration)")
+    ax.semilogy(t[k], np.array(log.rmse_after)[k], "g-", label="after topometric registration")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("map RMSE in sensor range (m)")
-    ax.set_title("Fig. 3-5: map RMSE before and after registration")
+    ax.set_title(f"Fig. 3-5: map RMSE before and after registration (first {t_max:.0f} s)")
     ax.legend()
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -227,13 +246,13 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
                                                 int(cfg.get("route_min_intersections", 8)))
     reference_path = sc.true_route(route.points)
     base = dict(cfg.get("stack") or {})
-    lat_full = float(cfg.get("full_replan_latency_s", 0.1))
-    lat_fast = float(cfg.get("fast_update_latency_s", 0.0015))
+    latency = {"full_replan_latency": float(cfg.get("full_replan_latency_s", 0.1)),
+               "fast_update_latency": float(cfg.get("fast_update_latency_s", 0.0015)),
+               "perception_latency": float(cfg.get("perception_latency_s", 0.02))}
     names = list(cfg.get("ablations", ["reference", *ABLATIONS]))
     jobs, keys = [], []
     for name in names:
-        stack = dict(base, **ABLATIONS.get(name, {}))
-        stack["planning_latency"] = lat_full if name == "no_smart_replanning" else lat_fast
+        stack = dict(base, **ABLATIONS.get(name, {}), **latency)
         kind = "reference" if name == "reference" else "maplite"
         for run in range(2):
             jobs.append((kind, stack, 1000 * seed + 10 * run + 1, {"start_pose": start, "goals": [goal]}))
@@ -243,8 +262,9 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
     if random_km > 0:
         g0 = sampler(rng, np.array([*route.points[0], 0.0]))
         s0, _ = start_pose_towards(sc, route.points[0], g0)
-        jobs.insert(0, ("maplite", base, seed + 7, {"start_pose": s0, "goals": [g0], "min_km": random_km,
-                                                     "goal_sampler": sampler}))
+        jobs.insert(0, ("maplite", dict(base, **latency), seed + 7, {"start_pose": s0, "goals": [g0], "min_km": random_km,
+                                                     "goal_sampler": sampler,
+                                                     "min_intersections": int(cfg.get("random_min_intersections", 0))}))
         keys.insert(0, ("random", 0))
     t0 = time.perf_counter()
     results = _map_jobs(jobs, int(cfg.get("workers", 2)))
@@ -269,6 +289,14 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
     report["registration_rmse_reduction"] = float(1 - ra[ok].mean() / rb[ok].mean()) if ok.any() else None
     report["registration_max_rmse_reduction"] = float(1 - ra[ok].max() / rb[ok].max()) if ok.any() else None
     report["registration_rmse_m"] = {"before_mean": float(rb[ok].mean()), "after_mean": float(ra[ok].mean())}
+    if ("random", 0) in logs:        # as Fig. 3-5: the first 380 s of one drive
+        rl = logs[("random", 0)]
+        k = np.array(rl.rmse_t) <= 380.0
+        b, a = np.array(rl.rmse_before)[k], np.array(rl.rmse_after)[k]
+        f = np.isfinite(a) & np.isfinite(b)
+        report["registration_first_380s"] = {"before_mean": float(b[f].mean()), "after_mean": float(a[f].mean()),
+                                             "reduction": float(1 - a[f].mean() / b[f].mean()),
+                                             "max_reduction": float(1 - a[f].max() / b[f].max())}
     if ("random", 0) in logs:
         rl = logs[("random", 0)]
         report["random_destinations"] = {"km": rl.distance_m / 1000, "intersections": len(rl.traversals),
@@ -283,7 +311,7 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
     report["wall_s"] = {"total": round(time.perf_counter() - t0, 1), **walls}
     report["map"] = sc.map.source
     report["config"] = {k: cfg.get(k) for k in ("seed", "route_length", "route_min_intersections", "random_km",
-                                                 "full_replan_latency_s", "fast_update_latency_s")}
+                                                 "full_replan_latency_s", "fast_update_latency_s", "perception_latency_s")}
     out.write_text(json.dumps(report, indent=2, default=float))
     _write_table(report, out.with_suffix(".md"))
     return report
@@ -296,6 +324,10 @@ def _write_table(report: dict, path: Path) -> None:
     rd = report.get("random_destinations")
     lines.append("")
     lines.append(f"Registration map-RMSE reduction: {report['registration_rmse_reduction']:.3f}")
+    f = report.get("registration_first_380s")
+    if f:
+        lines.append(f"First 380 s (Fig. 3-5): RMSE {f['before_mean']:.2f} m -> {f['after_mean']:.2f} m, "
+                     f"reduction {f['reduction']:.3f} (max {f['max_reduction']:.3f})")
     if rd:
         lines.append(f"Random destinations: {rd['km']:.1f} km, {rd['intersections']} intersections, "
                      f"{rd['interventions']} interventions")
