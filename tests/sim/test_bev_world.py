@@ -174,7 +174,7 @@ def test_labels_agree_with_the_hd_map(dataset):
     root, _ = dataset
     m = read_bev_dataset(root).maps["anglet"]
     hd = assume_markings(load_map(ANGLET))
-    raster = LabelRasterizer(hd, lane_line_width_m=SceneParams().line_width_m)   # labels the painted width
+    raster = LabelRasterizer(hd, lane_line_width_m=SceneParams().line_width_m + 0.2)   # cells the paint touches
     for i in range(len(m)):
         x, y, yaw = m.poses["x"][i], m.poses["y"][i], m.poses["yaw"][i]
         expect = _union_labels(raster, (x, y), yaw, (128, 128), 0.2)

@@ -40,7 +40,7 @@ from src.sim.bev.lidar import LidarParams, LidarRig
 from src.sim.bev.scene import Region, Scene, SceneParams
 from src.sim.bev.sdt import sd_distance
 
-GENERATOR_VERSION = 3   # bump when the rendering changes, so datasets made by older code are redone
+GENERATOR_VERSION = 4   # bump when the rendering changes, so datasets made by older code are redone
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,8 @@ class FrameMaker:
         fp = job.frame
         self.fp, self.scene = fp, scene
         self.sd = derive_sd_map(hd, perturb_m=fp.perturb_m, seed=job.seed)
-        self.labeller = LabelRasterizer(hd, lane_line_width_m=job.scene.line_width_m)  # label the painted width
+        # a cell is lane_line when the paint touches it: its centre within half a line plus half a cell
+        self.labeller = LabelRasterizer(hd, lane_line_width_m=job.scene.line_width_m + fp.resolutions[0])
         self.spec = BevGridSpec.square(fp.grid_m, fp.resolutions)
         self.lidar, self.cams = LidarRig(job.lidar, job.seed), CameraRig(job.cameras, job.seed)
         self.models = [CameraModel(c.K, c.T_vehicle_camera, c.width, c.height, name=f"cam{k}")
