@@ -140,6 +140,7 @@ def main() -> None:
     parser.add_argument("--out", default=str(ROOT / "experiments" / "results" / "bench_bev_projection.json"))
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    load_start = list(os.getloadavg())
     rng = np.random.default_rng(0)
     cams = surround_cameras(rng)
     scans = [lidar_scan(rng) for _ in range(N_SCANS)]
@@ -205,7 +206,7 @@ def main() -> None:
         "project_bev_functional_over_accumulator": round(func_cpu / project_cpu, 2),
         "real_semantickitti": real_fixture(),
         "repeats": args.repeats, "machine": platform.platform(), "cpu_count": os.cpu_count(),
-        "load_average": list(os.getloadavg()),
+        "load_average_start": load_start, "load_average": list(os.getloadavg()),
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")

@@ -5,32 +5,45 @@ for outlier rejection, and for the height feature, we use the minimum." The BEV 
 several resolutions", and each output cell takes "the highest resolution available cell".
 
 Written by hand because no well-kept library does multi-resolution BEV aggregation with these
-three statistics at this rate (40 scans x 130k points per frame on one core). How it is fast:
+three statistics at this rate (40 scans x 130k points per frame on one core, issue 5: <= 100 ms).
+Every statistic is exact per point (no pre-aggregation); how it is fast:
 
-* Cell index in a few OpenCV passes (SIMD, no Python per point): ``cv2.transform`` maps the points
-  straight to fractional (row + 1, col + 1) of the current grid (``bev_grid.grid_affine``),
-  ``cv2.max/min`` clamp everything outside the extent onto a one-cell border, and a second
-  ``cv2.transform`` of the floored pair gives the flat key row * (W + 2) + col exactly (float32
-  holds integers to 2**24). The border cells are dropped at the end, so no per-point mask or
-  compaction pass is needed (numpy elementwise passes over millions of points cost more than
-  these: strided numpy access to (N, 2) arrays was measured 3-8x slower).
-* Sums, counts and minima scattered per scan with ``np.add.at`` / ``np.minimum.at`` on int32 keys:
-  numpy >= 1.25 has a fast path for ``ufunc.at`` when index and value dtypes match exactly (measured
-  faster than ``np.bincount``, which casts keys to int64 and allocates an int64 result), and they
-  accumulate straight into the grid, so no per-frame point buffer is built.
-* The median colour from a histogram over (cell, colour bin), cell-major, with
+* Points go through in chunks of ``CHUNK`` points whose buffers stay near L2. ``cv2.transform``
+  writes each piece's (row + 1, col + 1, z) in the current grid (``bev_grid.grid_affine``) straight
+  into the chunk buffer (no gathered copy of the points; the 3x3 + shift transform is OpenCV's SIMD
+  path, a 2-row one measured 2.5x slower), ``cv2.max/min`` clamp rows and columns outside the extent
+  onto a one-cell border (z left alone), and ``cv2.transform`` of the floored triple gives the flat
+  key row * (W + 2) + col exactly (float32 holds integers to 2**24). The border cells are dropped at
+  the end, so no per-point mask or compaction pass is needed.
+* Sums, counts and minima scattered with ``np.add.at`` / ``np.minimum.at`` on int32 keys: numpy
+  >= 1.25 has a fast path for ``ufunc.at`` when index and value dtypes match exactly (measured
+  faster than ``np.bincount``); the intensity is summed straight from each piece's own array.
+* The median colour from per-channel histograms over (cell, colour bin), cell-major, with
   ``colour_bins`` equal bins per channel after bin 0 = "no camera saw it" (which also gives the point
-  count, so no separate count pass is needed when colour is present). The middle rank of every cell
-  is found at once by one ``np.searchsorted`` into the flat cumulative histogram (it is
-  non-decreasing across cells), then interpolated linearly inside its bin. Error bound: the
-  estimate and the lower middle value of the cell (the median for an odd count) lie in the same
-  bin, so they differ by less than one bin width, 256 / colour_bins levels (8 for the default 32
-  bins); when the two middle values share a bin the same holds for ``np.median``.
-* Stored scans are sorted into bands across their heading and laterally within a band
-  (``BevAccumulator``), so consecutive points hit the same few cells and the scatter passes stay
-  in cache (measured ~1.5x faster than random order).
+  count, so no separate count pass is needed when colour is present). They hold float32 counts,
+  exact while the frame has fewer than 2**24 coloured points (float64 otherwise), so the medians
+  need no conversion: per block of rows, cumulative counts are built bin by bin with vector adds,
+  the bin of the middle rank is the number of cumulative counts at or below it, and the value is
+  interpolated linearly inside that bin (``hist_median``; the same expression as the flat cumsum +
+  ``np.searchsorted`` it replaced, about 2x faster: 48 -> 25 ms a frame with the level choice).
+  Error bound: the estimate and the lower middle value of the cell (the median for an odd count)
+  lie in the same bin, so they differ by less than one bin width, 256 / colour_bins levels (8 for
+  the default 32 bins); when the two middle values share a bin the same holds for ``np.median``.
+* ``BevAccumulator`` hands over its stored scans as tile ranges in region order (the ranges of all
+  scans that cover the same grid rows one after another), so the histogram lines a range hits are
+  still in cache for the next scan's range (colour scatter measured 1.3x faster than scan order).
 * Coarser levels are pooled from the finest (sums of counts and sums, min of minima, and the
   histograms of only those coarse cells that a finer level leaves without colour), never re-binned.
+
+Measured and rejected (experiments/bench_bev_projection.py data, CPU time on the loaded 2-core
+machine): pre-aggregating each scan into world-frame voxels at ``add`` time (suggested for issue 5)
+shrinks the points a frame reads only 1.03x at 2 cm voxels and 1.39x at 5 cm, and the
+(voxel, colour bin) pairs 1.16x at 5 cm: one 130k-point scan spreads over ~11000 m^2, so its points
+rarely share a 0.2 m cell and the approximation cannot pay for its error. One interleaved scatter
+for the three channels (packed keys): 1.5x slower; bin-major histograms: 1.3x slower (33 write
+streams); uint16 counts: 25% faster scatter, but proving no overflow needs a count pass and the
+medians a conversion, no net gain; ``cv2.calcHist``: 10x slower; exact medians by ``np.sort`` of
+(cell, value) keys: slower than the histogram scatter they would replace.
 
 Level choice (documented per channel group): intensity and height come from the same lidar points,
 so they share one level per cell, the finest whose cell holds any point (``BevFrame.resolution``);
@@ -64,14 +77,18 @@ class Piece:
 @dataclass
 class LevelStats:
     """Statistics on the finest grid (H, W): point count, intensity sum, minimum height (+inf empty) and,
-    when any colour was given, per-channel histograms over the grid with its one-cell border,
-    (3, (H + 2) * (W + 2), bins + 1) uint32, column 0 = unseen."""
+    when any colour was given, coloured points per cell, the per-channel median colour (3, H, W)
+    (NaN where no coloured point) and the per-channel histograms over the grid with its one-cell
+    border, (3, (H + 2) * (W + 2), bins + 1) float32 (float64 from 2**24 coloured points) exact
+    counts, column 0 = unseen, for pooling coarser levels."""
 
     count: np.ndarray
     intensity_sum: np.ndarray
     height_min: np.ndarray
     colour_hist: np.ndarray | None
     n_points: int
+    seen: np.ndarray | None = None
+    colour_median: np.ndarray | None = None
 
 
 def colour_to_bins(rgb: np.ndarray, bins: int = COLOUR_BINS) -> np.ndarray:
@@ -83,47 +100,108 @@ def colour_to_bins(rgb: np.ndarray, bins: int = COLOUR_BINS) -> np.ndarray:
     return np.ascontiguousarray(b.T)
 
 
+CHUNK = 1 << 16   # ours: points per pass; the chunk buffers (~2.7 MB) stay near L2 between the passes
+FLOAT32_EXACT = 2 ** 24   # float32 holds every integer count below this
+
+
+class _Chunk:
+    """Buffers for one pass over up to ``n`` points: ``cv2.transform`` writes each piece's
+    (row + 1, col + 1, z) straight into ``rcz`` (no gathered copy of the points); colour bins are
+    copied in; intensity is read from the pieces themselves (``segments``)."""
+
+    def __init__(self, n: int, colour: bool):
+        self.rcz = np.empty((n, 1, 3), np.float32)
+        self.cell = np.empty((n, 1, 3), np.float32)
+        self.keyf = np.empty((n, 1, 1), np.float32)
+        self.keys = np.empty(n, np.int32)
+        self.cb = np.empty((3, n), np.uint8) if colour else None
+        self.base = np.empty(n, np.int32) if colour else None
+        self.ck = np.empty(n, np.int32) if colour else None
+        self.segments: list[tuple[int, np.ndarray]] = []     # (start in the chunk, intensity view)
+
+
 def accumulate(pieces: list[Piece], spec: BevGridSpec, bins: int = COLOUR_BINS) -> LevelStats:
     """Bin all points of ``pieces`` into the finest grid (see the module docstring for how)."""
     h, w = spec.shape
     hp, wp = h + 2, w + 2
     ncell = hp * wp
     nb = bins + 1
-    with_colour = any(p.colour_bins is not None for p in pieces)
+    coloured = [p for p in pieces if len(p.points) and p.colour_bins is not None]
+    plain = [p for p in pieces if len(p.points) and p.colour_bins is None]
     isum = np.zeros(ncell)
     height_min = np.full(ncell, np.inf, dtype=np.float32)
     count = np.zeros(ncell, dtype=np.uint32)
-    hist = np.zeros((3, ncell * nb), dtype=np.uint32) if with_colour else None
-    one = np.uint32(1)
-    lo = (0.0, 0.0, 0.0, 0.0)
-    hi = (float(h + 1), float(w + 1), 0.0, 0.0)
+    # float histograms: the medians need no conversion, and they are exact while every count stays
+    # below 2**24 (float32) or 2**53 (float64); numpy's ufunc.at fast path is as fast as for uint32
+    n_col = sum(len(p.points) for p in coloured)
+    hdt = np.float32 if n_col < FLOAT32_EXACT else np.float64
+    hist = np.zeros((3, ncell * nb), dtype=hdt) if coloured else None
+    one, hone = np.uint32(1), hdt(1)
+    big = float(np.finfo(np.float32).max)
+    lo = (0.0, 0.0, -big, 0.0)
+    hi = (float(h + 1), float(w + 1), big, 0.0)
     key_row = np.array([[float(wp), 1.0, 0.0]])
-    for p in pieces:
-        if len(p.points) == 0:
-            continue
-        src = p.points.reshape(-1, 1, 3)
-        rc = cv2.transform(src, np.vstack([p.affine[:2], np.zeros((1, 4))]))   # (row+1, col+1, 0)
-        # clamp outside points onto the border rows/cols 0 and H+1 / W+1, then floor = cell
-        cv2.max(rc, lo, dst=rc)
-        cv2.min(rc, hi, dst=rc)
-        np.floor(rc, out=rc)
+    n_all = sum(len(p.points) for p in pieces)
+    buf = _Chunk(min(CHUNK, max(n_all, 1)), bool(coloured))
+
+    def flush(n: int, colour: bool) -> None:
+        rcz = buf.rcz[:n]
+        # clamp outside points onto the border rows/cols 0 and H+1 / W+1 (z untouched), floor = cell
+        cv2.max(rcz, lo, dst=rcz)
+        cv2.min(rcz, hi, dst=rcz)
+        cell = np.floor(rcz, out=buf.cell[:n])
         # int32 keys and exactly matching value dtypes keep numpy's ufunc.at on its fast path
-        keys = cv2.transform(rc, key_row).reshape(-1).astype(np.int32)
-        np.minimum.at(height_min, keys, cv2.transform(src, p.affine[2:3]).reshape(-1))
-        np.add.at(isum, keys, p.intensity)
-        if with_colour and p.colour_bins is not None:
-            base = keys * np.int32(nb)
-            ck = np.empty_like(base)
+        keys = buf.keys[:n]
+        np.copyto(keys, cv2.transform(cell, key_row, dst=buf.keyf[:n]).reshape(-1), casting="unsafe")
+        np.minimum.at(height_min, keys, rcz[:, 0, 2])      # strided z: as fast as contiguous (measured)
+        ends = [a for a, _ in buf.segments[1:]] + [n]
+        for (a, inten), b in zip(buf.segments, ends):
+            np.add.at(isum, keys[a:b], inten)
+        buf.segments.clear()
+        if colour:
+            base, ck = np.multiply(keys, np.int32(nb), out=buf.base[:n]), buf.ck[:n]
             for c in range(3):
-                np.add.at(hist[c], np.add(base, p.colour_bins[c], out=ck, dtype=np.int32), one)
+                np.add.at(hist[c], np.add(base, buf.cb[c, :n], out=ck, dtype=np.int32), hone)
         else:
             np.add.at(count, keys, one)
+
+    for group, colour in ((coloured, True), (plain, False)):
+        filled = 0
+        for p in group:
+            # float32 C-contiguous points, so cv2.transform fills the given buffer instead of a new one
+            pts = np.ascontiguousarray(p.points, dtype=np.float32).reshape(-1, 1, 3)
+            inten = np.asarray(p.intensity, dtype=np.float64)
+            a, n = 0, len(pts)
+            while a < n:
+                k = min(n - a, len(buf.keys) - filled)
+                dst = buf.rcz[filled:filled + k]
+                out = cv2.transform(pts[a:a + k], p.affine, dst=dst)
+                if out.ctypes.data != dst.ctypes.data:       # never seen; guards the in-place contract
+                    dst[...] = out.reshape(dst.shape)
+                buf.segments.append((filled, inten[a:a + k]))
+                if colour:
+                    buf.cb[:, filled:filled + k] = p.colour_bins[:, a:a + k]
+                filled += k
+                a += k
+                if filled == len(buf.keys):
+                    flush(filled, colour)
+                    filled = 0
+        if filled:
+            flush(filled, colour)
     inner = (slice(1, -1), slice(1, -1))
-    if with_colour:
+    seen = median = None
+    if coloured:
         hist = hist.reshape(3, ncell, nb)
-        count = count + hist[0].sum(axis=1, dtype=np.uint32)     # pieces without colour counted directly
+        median = np.empty((3, ncell), np.float32)
+        for c in range(3):
+            median[c], n_seen = hist_median(hist[c], bins)      # n_seen: the same for all three
+        # pieces without colour were counted directly
+        count = count + (n_seen + hist[0, :, 0].astype(np.int64)).astype(np.uint32)
+        seen = n_seen.reshape(hp, wp)[inner]
+        median = median.reshape(3, hp, wp)[(slice(None),) + inner]
     count = count.reshape(hp, wp)[inner].astype(np.int64)
-    return LevelStats(count, isum.reshape(hp, wp)[inner], height_min.reshape(hp, wp)[inner], hist, int(count.sum()))
+    return LevelStats(count, isum.reshape(hp, wp)[inner], height_min.reshape(hp, wp)[inner], hist,
+                      int(count.sum()), seen, median)
 
 
 def _pool(a: np.ndarray, f: int, how: str) -> np.ndarray:
@@ -142,35 +220,45 @@ def _upsample(a: np.ndarray, f: int) -> np.ndarray:
     return a if f == 1 else np.repeat(np.repeat(a, f, axis=-2), f, axis=-1)
 
 
-def row_totals(hist: np.ndarray, rows: np.ndarray, total: np.ndarray | None = None):
-    """For histogram rows: points in all earlier rows, unseen points, seen points (int64). The same for
-    the three colour channels, since a point is seen in all of them or in none. ``total`` = the
-    row sums when already known."""
-    total = hist.sum(axis=1, dtype=np.int64) if total is None else total
-    before = np.cumsum(total) - total
-    unseen = hist[:, 0].astype(np.int64)
-    return before[rows], unseen[rows], (total - unseen)[rows]
+_MEDIAN_BLOCK = 4096   # ours: histogram rows per step; a block's cumulative counts (0.5 MB) stay in L2
 
 
-def hist_median(hist: np.ndarray, rows: np.ndarray | None = None, bins: int = COLOUR_BINS,
-                totals: tuple | None = None) -> np.ndarray:
-    """Interpolated median colour of histogram rows. ``hist`` (N, bins + 1) uint32 counts, column 0 =
-    unseen; ``rows`` the rows wanted (default all), each with at least one seen point; ``totals`` =
-    ``row_totals(hist, rows)`` when already known. Bin b (column b + 1) holds the integer levels
-    [b w, (b + 1) w - 1], w = 256 / bins, spread over [b w - 0.5, (b + 1) w - 0.5)."""
-    nb = bins + 1
+def hist_median(hist: np.ndarray, bins: int = COLOUR_BINS):
+    """Interpolated median colour of every histogram row. ``hist`` (N, bins + 1) float32 / float64
+    counts (exact integers), column 0 = unseen. Returns the median (N,) float32 (NaN for rows without
+    a seen point) and the seen count (N,) int64. Bin b (column b + 1) holds the integer levels
+    [b w, (b + 1) w - 1], w = 256 / bins, spread over [b w - 0.5, (b + 1) w - 0.5).
+
+    Per block of rows the cumulative counts are built bin by bin as (bins, rows) arrays, so every
+    step is one vector add over the block (numpy's cumsum along a short axis is a scalar loop, and
+    a BLAS matmul with a triangular matrix, as fast single-threaded, spawned OpenBLAS threads that
+    made it 4-20x slower in CPU time on the busy 2-core machine); the bin of the lower middle value
+    (0-based rank (n - 1) // 2) is the number of cumulative counts at or below that rank. Exact,
+    because every row total stays below 2**24 in float32 (``accumulate`` picks float64 otherwise).
+    The estimate is the same float64 expression as interpolating in a flat cumulative histogram."""
     width = 256.0 / bins
-    rows = np.arange(len(hist)) if rows is None else np.asarray(rows)
-    before_row, unseen, n = row_totals(hist, rows) if totals is None else totals
-    # uint32 in the big arrays: half the memory traffic of int64, and totals stay < 2**32
-    flat = np.cumsum(hist.reshape(-1), dtype=np.uint32)     # non-decreasing across rows too
-    query = (before_row + unseen + (n - 1) // 2).astype(np.uint32)
-    pos = np.searchsorted(flat, query, side="right")
-    b = pos - rows.astype(np.int64) * nb - 1                # colour bin holding the lower middle value
-    in_bin = hist.reshape(-1)[pos].astype(np.int64)
-    below = flat[pos - 1].astype(np.int64) - before_row - unseen   # seen points in lower bins
-    target = (n - 1) / 2.0                                  # 0-based rank of the median
-    return ((b + (target - below + 0.5) / in_bin) * width - 0.5).astype(np.float32)
+    n_rows = len(hist)
+    out = np.empty(n_rows, np.float32)
+    seen = np.empty(n_rows, np.int64)
+    cum_buf = np.empty((bins, min(_MEDIAN_BLOCK, n_rows)), hist.dtype)
+    for a in range(0, n_rows, _MEDIAN_BLOCK):
+        cnt = hist[a:a + _MEDIAN_BLOCK, 1:]
+        rows = np.arange(len(cnt))
+        cum = cum_buf[:, :len(cnt)]
+        cum[0] = cnt[:, 0]
+        for j in range(1, bins):
+            np.add(cum[j - 1], cnt[:, j], out=cum[j])
+        n = cum[-1].astype(np.int64)
+        b = (cum <= ((n - 1) // 2).astype(hist.dtype)).sum(axis=0)   # <= bins - 1 when n > 0
+        in_bin = cnt[rows, b].astype(np.float64)
+        below = cum[b, rows].astype(np.float64) - in_bin               # seen points in lower bins
+        target = (n - 1) / 2.0                                           # 0-based rank of the median
+        with np.errstate(divide="ignore", invalid="ignore"):
+            est = ((b + (target - below + 0.5) / in_bin) * width - 0.5).astype(np.float32)
+        est[n == 0] = np.nan
+        out[a:a + len(cnt)] = est
+        seen[a:a + len(cnt)] = n
+    return out, seen
 
 
 def _children_hist(hist: np.ndarray, cells: np.ndarray, f: int, wp: int) -> np.ndarray:
@@ -196,10 +284,7 @@ def combine_levels(stats: LevelStats, spec: BevGridSpec, bins: int = COLOUR_BINS
     hist = stats.colour_hist
     colour_need = np.ones((h, w), dtype=bool) if hist is not None else np.zeros((h, w), dtype=bool)
     count, isum, zmin = stats.count, stats.intensity_sum, stats.height_min
-    seen = None
-    if hist is not None:    # coloured points per cell (pieces given without colour are not in the histogram)
-        in_hist = hist[0].sum(axis=1, dtype=np.int64)
-        seen = (in_hist - hist[0][:, 0]).reshape(h + 2, wp)[1:-1, 1:-1]
+    seen = stats.seen     # coloured points per cell (pieces given without colour are not in the histogram)
     prev_f = 1
     for level, f in enumerate(spec.factors()):
         if not lidar_need.any() and not colour_need.any():
@@ -222,18 +307,15 @@ def combine_levels(stats: LevelStats, spec: BevGridSpec, bins: int = COLOUR_BINS
             cneed = _pool(colour_need, f, "sum") > 0 if f > 1 else colour_need
             ctake = cneed & (seen > 0)
             if ctake.any():
-                cells = np.nonzero(ctake)
                 fill = _upsample(ctake, f) & colour_need
-                if f == 1:
-                    rows = (cells[0] + 1) * wp + cells[1] + 1
-                    totals = row_totals(hist[0], rows, in_hist)
-                for c in range(3):
-                    med = np.full(ctake.shape, np.nan, dtype=np.float32)
-                    if f == 1:
-                        med[cells] = hist_median(hist[c], rows, bins, totals)
-                    else:
-                        med[cells] = hist_median(_children_hist(hist[c], cells, f, wp), None, bins)
-                    out[2 + c][fill] = _upsample(med, f)[fill]
+                if f == 1:                     # the finest medians come with the aggregation
+                    out[2:][:, fill] = stats.colour_median[:, fill]
+                else:
+                    cells = np.nonzero(ctake)
+                    for c in range(3):
+                        med = np.full(ctake.shape, np.nan, dtype=np.float32)
+                        med[cells] = hist_median(_children_hist(hist[c], cells, f, wp), bins)[0]
+                        out[2 + c][fill] = _upsample(med, f)[fill]
                 cres[fill] = spec.resolutions[level]
                 colour_need &= ~fill
     return out, res, cres

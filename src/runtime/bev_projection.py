@@ -14,6 +14,9 @@ resolutions, each cell taking the finest resolution that has data.
   lateral tiles one coarsest cell wide within a strip): ``project`` reads only the tiles that can
   reach the grid (far-behind or far-aside points of old scans are skipped without being touched),
   and consecutive points fall into the same few cells, which keeps the scatter passes in cache.
+  The reachable tile ranges of all scans are found in one batch of small array operations, passed
+  on as views (no copies), in region order (see ``bev_aggregate``). Issue 5 goal: 40 scans in
+  <= 100 ms on one core; ``experiments/bench_bev_projection.py`` measures it.
 * ``project_bev`` is the functional form: clouds each with their transform to the current frame.
 * ``BevFrame`` holds channels (5, H, W) {intensity mean, height min, R, G, B median} with NaN where
   no data, the resolution used per cell and ``valid_fraction``.
@@ -128,25 +131,26 @@ class _Stored:
 _LATERAL_OFFSET = 2 ** 31
 
 
-def _lateral_extent(poly: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-    """Lateral (second coordinate) min / max of the convex hull of ``poly`` (k, 2) points inside each
-    strip lo <= along < hi; NaN where the hull misses the strip. Uses every segment between two points,
-    which contains the hull's edges, and the points themselves."""
-    i, j = np.triu_indices(len(poly), 1)
-    p, q = poly[i], poly[j]
-    out_lo = np.full(len(lo), np.inf)
-    out_hi = np.full(len(lo), -np.inf)
+def _lateral_extent(along: np.ndarray, lat: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Per scan k, lateral min / max of the convex hull of its points (along[k], lat[k]) (S, P) inside
+    each of its strips lo[k, j] <= along < hi[k, j] (S, J); NaN where the hull misses the strip. Uses
+    every segment between two points, which contains the hull's edges, and the points themselves.
+    All scans at once: a frame's 40 scans in one set of small array operations."""
+    i, j = np.triu_indices(along.shape[1], 1)
+    pa, pl, qa, ql = along[:, i], lat[:, i], along[:, j], lat[:, j]          # (S, segments)
+    da, dl = (qa - pa)[:, None, :], (ql - pl)[:, None, :]
+    out_lo = np.full(lo.shape, np.inf)
+    out_hi = np.full(lo.shape, -np.inf)
     for bound in (lo, hi):
-        da = q[:, 0] - p[:, 0]
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (bound[:, None] - p[None, :, 0]) / da[None, :]
+            t = (bound[:, :, None] - pa[:, None, :]) / da
             ok = (t >= 0) & (t <= 1) & np.isfinite(t)
-            lat = p[None, :, 1] + t * (q[:, 1] - p[:, 1])[None, :]
-        out_lo = np.minimum(out_lo, np.where(ok, lat, np.inf).min(axis=1))
-        out_hi = np.maximum(out_hi, np.where(ok, lat, -np.inf).max(axis=1))
-    inside = (poly[None, :, 0] >= lo[:, None]) & (poly[None, :, 0] < hi[:, None])
-    out_lo = np.minimum(out_lo, np.where(inside, poly[None, :, 1], np.inf).min(axis=1))
-    out_hi = np.maximum(out_hi, np.where(inside, poly[None, :, 1], -np.inf).max(axis=1))
+            cut = pl[:, None, :] + t * dl
+        out_lo = np.minimum(out_lo, np.where(ok, cut, np.inf).min(axis=2))
+        out_hi = np.maximum(out_hi, np.where(ok, cut, -np.inf).max(axis=2))
+    inside = (along[:, None, :] >= lo[:, :, None]) & (along[:, None, :] < hi[:, :, None])
+    out_lo = np.minimum(out_lo, np.where(inside, lat[:, None, :], np.inf).min(axis=2))
+    out_hi = np.maximum(out_hi, np.where(inside, lat[:, None, :], -np.inf).max(axis=2))
     miss = ~np.isfinite(out_lo)
     return np.where(miss, np.nan, out_lo), np.where(miss, np.nan, out_hi)
 
@@ -165,6 +169,7 @@ class BevAccumulator:
         self.origin: np.ndarray | None = None    # world xyz subtracted from stored points
         self.tile_width = self.spec.resolutions[-1]       # ours: lateral tiles one coarsest cell wide
         self.strip = 8 * self.tile_width                  # ours: 6.4 m strips: ~12 ranges per scan
+        self.margin = self.spec.resolutions[-1]           # ours: culling polygon grown by a coarsest cell
 
     def __len__(self) -> int:
         return len(self.scans)
@@ -205,41 +210,50 @@ class BevAccumulator:
                                   tile[order], (float(z.min()), float(z.max())) if len(z) else (0.0, 0.0)))
         return painted
 
-    def _ranges(self, s: _Stored, t_world_now: np.ndarray) -> list[tuple[int, int]]:
-        """Index ranges of the scan's tiles that the grid can reach. The grid's corners at the scan's
-        lowest and highest z, mapped to the world and into the scan's (along, lateral) axes, span a
-        convex polygon holding every point that can land in the grid; per strip of it, the lateral
-        tiles it covers form one contiguous run of the sorted points."""
-        sp = self.spec
-        m = sp.resolutions[-1]
+    def _ranges(self, t_world_now: np.ndarray) -> list[list[tuple[int, int]]]:
+        """Per stored scan, the index ranges of its tiles that the grid can reach. The grid's corners
+        (grown by ``margin``) at the scan's lowest and highest z, mapped to the world and into the
+        scan's (along, lateral) axes, span a convex polygon holding every point that can land in the
+        grid; per strip of it, the lateral tiles it covers form one contiguous run of the sorted
+        points. Computed for all scans at once (one scan at a time cost ~6 ms a frame in numpy calls)."""
+        sp, m = self.spec, self.margin
         cx = np.array([sp.forward + m, sp.forward + m, -sp.back - m, -sp.back - m])
         cy = np.array([sp.left + m, -sp.right - m, sp.left + m, -sp.right - m])
         rot, tr = t_world_now[:3, :3], t_world_now[:3, 3]
-        corners = []
-        for zw in s.z_range:
-            # world z of a grid corner is free (points at any height map onto it): choose the
-            # vehicle-frame height h that puts the corner at world height zw
-            h = (zw - tr[2] - rot[2, 0] * cx - rot[2, 1] * cy) / rot[2, 2] if abs(rot[2, 2]) > 1e-6 else 0 * cx
-            corners.append((rot @ np.stack([cx, cy, h]) + tr[:, None])[:2].T)
-        xy = np.concatenate(corners)
-        poly = np.stack([xy @ s.axis, xy @ np.array([-s.axis[1], s.axis[0]])], axis=1)
-        strips = np.arange(np.floor(poly[:, 0].min() / self.strip), np.floor(poly[:, 0].max() / self.strip) + 1)
-        lat_lo, lat_hi = _lateral_extent(poly, strips * self.strip, (strips + 1) * self.strip)
-        ok = np.isfinite(lat_lo)
-        strips, lat_lo, lat_hi = strips[ok].astype(np.int64), lat_lo[ok], lat_hi[ok]
-        first = (strips << 32) + np.floor(lat_lo / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
-        last = (strips << 32) + np.floor(lat_hi / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
-        starts = np.searchsorted(s.tile, first, "left")
-        stops = np.searchsorted(s.tile, last, "right")
-        ranges: list[tuple[int, int]] = []
-        for a, b in zip(starts.tolist(), stops.tolist()):
-            if b <= a:
-                continue
-            if ranges and ranges[-1][1] == a:
-                ranges[-1] = (ranges[-1][0], b)
-            else:
-                ranges.append((a, b))
-        return ranges
+        z_range = np.array([s.z_range for s in self.scans])[:, :, None]          # (S, 2, 1)
+        axis = np.array([s.axis for s in self.scans])                             # (S, 2)
+        # world z of a grid corner is free (points at any height map onto it): choose the
+        # vehicle-frame height h that puts the corner at world height zw
+        if abs(rot[2, 2]) > 1e-6:
+            h = (z_range - tr[2] - rot[2, 0] * cx - rot[2, 1] * cy) / rot[2, 2]  # (S, 2, 4)
+        else:
+            h = np.zeros(z_range.shape[:2] + cx.shape)
+        wx = (rot[0, 0] * cx + rot[0, 1] * cy + rot[0, 2] * h + tr[0]).reshape(len(axis), -1)
+        wy = (rot[1, 0] * cx + rot[1, 1] * cy + rot[1, 2] * h + tr[1]).reshape(len(axis), -1)
+        along = wx * axis[:, :1] + wy * axis[:, 1:]
+        lat = wy * axis[:, :1] - wx * axis[:, 1:]
+        first_strip = np.floor(along.min(axis=1) / self.strip)
+        n_strips = (np.floor(along.max(axis=1) / self.strip) - first_strip + 1).astype(np.int64)
+        strips = first_strip[:, None] + np.arange(n_strips.max())[None, :]       # (S, J)
+        lat_lo, lat_hi = _lateral_extent(along, lat, strips * self.strip, (strips + 1) * self.strip)
+        ok = np.isfinite(lat_lo) & (np.arange(strips.shape[1])[None, :] < n_strips[:, None])
+        strips = np.where(ok, strips, 0).astype(np.int64) << 32
+        first = strips + np.floor(np.where(ok, lat_lo, 0) / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
+        last = strips + np.floor(np.where(ok, lat_hi, 0) / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
+        out = []
+        for k, s in enumerate(self.scans):
+            starts = np.searchsorted(s.tile, first[k][ok[k]], "left")
+            stops = np.searchsorted(s.tile, last[k][ok[k]], "right")
+            ranges: list[tuple[int, int]] = []
+            for a, b in zip(starts.tolist(), stops.tolist()):
+                if b <= a:
+                    continue
+                if ranges and ranges[-1][1] == a:
+                    ranges[-1] = (ranges[-1][0], b)
+                else:
+                    ranges.append((a, b))
+            out.append(ranges)
+        return out
 
     def project(self, T_world_vehicle_now) -> BevFrame:
         """Grid all stored scans in the vehicle frame at pose ``T_world_vehicle_now``."""
@@ -249,19 +263,14 @@ class BevAccumulator:
         t_rel = t.copy()
         t_rel[:3, 3] -= self.origin
         affine = grid_affine(self.spec, invert_pose(t_rel))
-        pieces = []
-        for s in self.scans:
-            ranges = self._ranges(s, t_rel)
-            if not ranges:
-                continue
-            if len(ranges) == 1:
-                (a, b), = ranges
+        pieces, rows = [], []
+        for s, ranges in zip(self.scans, self._ranges(t_rel)):
+            # views, not copies: the aggregation transforms each range straight into its chunk buffers
+            for a, b in ranges:
                 pieces.append(Piece(s.points[a:b], affine, s.intensity[a:b],
                                     None if s.colour_bins is None else s.colour_bins[:, a:b]))
-                continue
-            # one gathered copy per scan is cheaper than one aggregation pass per range
-            pieces.append(Piece(np.concatenate([s.points[a:b] for a, b in ranges]), affine,
-                                np.concatenate([s.intensity[a:b] for a, b in ranges]),
-                                None if s.colour_bins is None else
-                                np.concatenate([s.colour_bins[:, a:b] for a, b in ranges], axis=1)))
-        return _frame(pieces, self.spec, self.colour_bins)
+                rows.append(affine[0, :3] @ s.points[(a + b) // 2] + affine[0, 3])
+        # region order: the ranges of all scans that cover the same grid rows one after another, so
+        # the histogram lines they hit are still in cache (measured 1.3x faster colour scatter)
+        order = np.argsort(rows, kind="stable") if rows else []
+        return _frame([pieces[i] for i in order], self.spec, self.colour_bins)

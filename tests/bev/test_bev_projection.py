@@ -302,3 +302,104 @@ def test_real_semantickitti_scan_road_height_is_the_ground():
     # the Velodyne sits 1.73 m above the road on the KITTI car: the minimum height of road cells
     assert np.median(frame.channels[1][cells]) == pytest.approx(-1.73, abs=0.15)
     assert (frame.channels[1][cells] <= road.channels[1][cells] + 1e-6).all()
+
+
+def _mixed_clouds(rng, spec_extent=6.0, n_clouds=4):
+    clouds, rgbs = [], []
+    for k in range(n_clouds):
+        n = int(rng.integers(200, 3000))
+        pts = np.c_[rng.uniform(-spec_extent, spec_extent, (n, 2)), rng.normal(0, 1, n)]
+        t = pose_matrix((rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-3, 3)))
+        rgb = rng.integers(0, 256, (n, 3)).astype(np.float32)
+        rgb[rng.random(n) < 0.3] = np.nan
+        clouds.append((pts, rng.uniform(0, 255, n), t))
+        rgbs.append(None if k == 1 else rgb)
+    return clouds, rgbs
+
+
+def _assert_same_frame(a, b):
+    np.testing.assert_array_equal(a.channels, b.channels)
+    np.testing.assert_array_equal(a.resolution, b.resolution)
+    np.testing.assert_array_equal(a.colour_resolution, b.colour_resolution)
+    np.testing.assert_array_equal(a.count, b.count)
+    assert a.n_points == b.n_points and a.n_read == b.n_read
+
+
+def test_chunked_aggregation_equals_a_single_pass(monkeypatch):
+    from src.runtime import bev_aggregate
+    spec = BevGridSpec(4.0, 2.4, 3.2, 4.0, (0.2, 0.4, 0.8))
+    clouds, rgbs = _mixed_clouds(np.random.default_rng(7))
+    whole = project_bev(clouds, rgbs, spec)
+    monkeypatch.setattr(bev_aggregate, "CHUNK", 97)      # pieces split across many chunks
+    _assert_same_frame(project_bev(clouds, rgbs, spec), whole)
+    assert whole.n_points > 1000 and np.isfinite(whole.channels[2]).any()
+
+
+def test_float64_histograms_give_the_same_frame(monkeypatch):
+    from src.runtime import bev_aggregate
+    spec = BevGridSpec.square(9.6, (0.2, 0.8))
+    clouds, rgbs = _mixed_clouds(np.random.default_rng(8))
+    ref = project_bev(clouds, rgbs, spec)
+    monkeypatch.setattr(bev_aggregate, "FLOAT32_EXACT", 10)    # take the float64 path
+    _assert_same_frame(project_bev(clouds, rgbs, spec), ref)
+
+
+def test_hist_median_is_within_a_bin_of_the_lower_middle_value():
+    from src.runtime.bev_aggregate import hist_median
+    rng = np.random.default_rng(9)
+    bins, rows = 32, 600
+    width = 256 / bins
+    hist = np.zeros((rows, bins + 1), np.float32)
+    lowers = np.full(rows, np.nan)
+    for r in range(rows):
+        n = int(rng.integers(0, 40)) if r % 5 else 0
+        v = np.sort(rng.integers(0, 256, n) if r % 3 else rng.integers(100, 108, n))
+        hist[r, 0] = rng.integers(0, 5)                       # unseen points do not count
+        np.add.at(hist[r], 1 + v * bins // 256, 1)
+        if n:
+            lowers[r] = v[(n - 1) // 2]
+    est, seen = hist_median(hist, bins)
+    assert np.array_equal(seen, hist[:, 1:].sum(axis=1).astype(np.int64))
+    has = seen > 0
+    assert np.isnan(est[~has]).all() and np.isfinite(est[has]).all() and (~has).sum() >= rows // 5
+    assert np.all(np.abs(est[has] - lowers[has]) < width)
+    est64, _ = hist_median(hist.astype(np.float64), bins)
+    np.testing.assert_array_equal(est64, est)
+    for odd_bins in (1, 7):                                   # other bin counts
+        h = np.zeros((rows, odd_bins + 1), np.float32)
+        for r in range(rows):
+            np.add.at(h[r], 1 + rng.integers(0, 256, 9) * odd_bins // 256, 1)
+        e, s = hist_median(h, odd_bins)
+        assert np.all(s == 9) and np.all((e >= -0.5) & (e <= 255.5))
+
+
+def test_culling_keeps_every_point_that_can_land_in_the_grid():
+    from src.runtime.bev_grid import grid_affine, invert_pose
+    rng = np.random.default_rng(10)
+    spec = BevGridSpec(9.6, 6.4, 8.0, 4.8, (0.2, 0.4, 0.8))
+    acc = BevAccumulator(spec, n_scans=6)
+    world = np.c_[rng.uniform(-60, 60, (30000, 2)), rng.normal(0, 2, 30000)]
+    for k in range(6):
+        t = pose_matrix((4.0 * k, 1.5 * k, 0.4 * k, 0.3 * k))
+        acc.add(_to_vehicle(world[rng.choice(len(world), 8000, replace=False)], t), np.ones(8000), t)
+    h, w = spec.shape
+    read = total = 0
+    for trial in range(12):
+        now = pose_matrix((rng.uniform(-10, 30), rng.uniform(-10, 20), rng.uniform(-np.pi, np.pi), rng.uniform(-1, 1)))
+        if trial % 2:                                        # roll and pitch too
+            a, b = rng.uniform(-0.15, 0.15, 2)
+            now[:3, :3] = now[:3, :3] @ np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]) \
+                @ np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+        t_rel = now.copy()
+        t_rel[:3, 3] -= acc.origin
+        aff = grid_affine(spec, invert_pose(t_rel))
+        for s, ranges in zip(acc.scans, acc._ranges(t_rel)):
+            rc = s.points.astype(np.float64) @ aff[:2, :3].T + aff[:2, 3]
+            lands = (rc[:, 0] >= 1) & (rc[:, 0] < h + 1) & (rc[:, 1] >= 1) & (rc[:, 1] < w + 1)
+            kept = np.zeros(len(s.points), bool)
+            for a, b in ranges:
+                kept[a:b] = True
+            assert not (lands & ~kept).any()
+            read += kept.sum()
+            total += len(kept)
+    assert read < 0.5 * total                                 # and it does skip most of the rest
