@@ -23,6 +23,14 @@ model:
   epochs: 10                  # ours: CPU-sized budget (the default trainer caps max_epochs at 10)
   class_weights: auto         # ours: frequency^-power weights (lane lines are ~1 % of the cells)
   class_weight_power: 0.5     # ours: held-out overall 0.922, road 0.84, lane line 0.63 (0.75: 0.906, 0.72, 0.75)
+  dice_weight: 1.0           # ours: + dice_weight x soft Dice (mean over dice_classes); held-out Starnberg,
+  dice_classes: [intersection, lane_line]  # 88 frames/epoch, batch 2 (overall / road / intersection / lane line):
+                             #   no Dice (48 frames, batch 4): 0.930 / 0.819 / 0.921 / 0.473
+                             #   0.5 on [lane_line]: 0.930 / 0.832 / 0.867 / 0.751 (batch 4: 0.933 / 0.824 / 0.896 / 0.650)
+                             #   1.0 on [intersection, lane_line]: 0.941 / 0.870 / 0.874 / 0.693 (chosen)
+                             #   1.5 on [intersection, lane_line]: 0.938 / 0.817 / 0.918 / 0.653
+                             # ~46 % of Starnberg's lane-line cells are unpainted dash gaps (intensity = road):
+                             # recall there 0.16 without Dice, 0.47-0.56 with it; painted cells 0.73 -> 0.85-0.89
   aux_weight: 0.4             # torchvision's aux loss weight (used when net.aux)
   example_shape: [128, 128]   # replaced by the dataset's grid at setup (the exported ONNX input H, W)
   torch_threads: 1            # ours: one intra-op thread per process on the shared 2-core CPU; null = torch default

@@ -3,8 +3,10 @@
 ``python train.py model=bev_deeplab`` trains it on ``src.data.bev.datamodule``. Loss: cross-entropy
 over the four classes with ``ignore_index`` 255, so cells without sensor data are excluded
 (4.3.2), optional class weights (a list, or ``auto``: the train split's class frequencies to the
-power ``-class_weight_power``, normalised to mean 1), plus ``aux_weight`` x the FCN auxiliary head's loss
-when the network has one. AdamW with a cosine (or poly) schedule over the run's steps.
+power ``-class_weight_power``, normalised to mean 1), plus ``dice_weight`` x a soft Dice loss on the
+``dice_classes`` (ours: lane lines are one cell wide and ~1 % of the cells, so the per-cell cross-entropy
+barely rewards finding them), plus ``aux_weight`` x the FCN auxiliary head's loss when the network has
+one. AdamW with a cosine (or poly) schedule over the run's steps.
 
 Validation/test log ``loss``, overall accuracy ``acc``, per-class accuracy ``acc_<class>`` (the
 row-normalised confusion diagonal: per-class recall, as in Fig. 4-5) and ``miou`` over valid cells.
@@ -49,6 +51,16 @@ def scores(counts: np.ndarray) -> dict:
             "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan")}
 
 
+def masked_dice_loss(logits: torch.Tensor, y: torch.Tensor, classes: list[int], eps: float = 1.0) -> torch.Tensor:
+    """1 - soft Dice of ``classes`` over the cells with data, pooled over the batch, averaged over the classes."""
+    keep = (y != IGNORE_INDEX).unsqueeze(1).to(logits.dtype)
+    prob = torch.softmax(logits, dim=1)[:, classes] * keep
+    hot = F.one_hot(torch.where(y == IGNORE_INDEX, 0, y), logits.shape[1]).permute(0, 3, 1, 2)[:, classes]
+    hot = hot.to(logits.dtype) * keep
+    inter, total = (prob * hot).sum((0, 2, 3)), (prob + hot).sum((0, 2, 3))
+    return (1 - (2 * inter + eps) / (total + eps)).mean()
+
+
 def masked_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
     """Cross-entropy over cells with data; 0 (with a gradient path) when a batch has none."""
     if not bool((y != IGNORE_INDEX).any()):
@@ -60,10 +72,15 @@ class BevSegmentationModule(L.LightningModule):
     def __init__(self, name: str = "bev_deeplab", net: dict | None = None, lr: float = 1e-3,
                  weight_decay: float = 1e-4, schedule: str = "cosine", warmup_frac: float = 0.05,
                  epochs: int | None = None, class_weights: str | list | None = None,
-                 class_weight_power: float = 0.5, aux_weight: float = 0.4,
+                 class_weight_power: float = 0.5, aux_weight: float = 0.4, dice_weight: float = 0.0,
+                 dice_classes: list | None = None,
                  example_shape: tuple[int, int] = (128, 128), torch_threads: int | None = None):
         super().__init__()
         net, class_weights, example_shape = plain(net), plain(class_weights), plain(example_shape)
+        dice_classes = plain(dice_classes) or ["lane_line"]
+        unknown = [c for c in dice_classes if c not in CLASSES]
+        if unknown:
+            raise ValueError(f"model.dice_classes: {unknown} not in {list(CLASSES)}")
         if schedule not in ("cosine", "poly", "constant"):
             raise ValueError(f"model.schedule: {schedule!r}, expected 'cosine', 'poly' or 'constant'")
         if isinstance(class_weights, str) and class_weights != "auto":
@@ -71,6 +88,7 @@ class BevSegmentationModule(L.LightningModule):
         if isinstance(class_weights, list) and len(class_weights) != len(CLASSES):
             raise ValueError(f"model.class_weights: {len(class_weights)} values, expected {len(CLASSES)}")
         self.save_hyperparameters()
+        self._dice_idx = [CLASSES.index(c) for c in dice_classes]
         self.net = BevDeepLab(in_channels=len(CHANNELS), num_classes=len(CLASSES), **(net or {}))
         self.register_buffer("norm_mean", torch.zeros(len(CHANNELS)))
         self.register_buffer("norm_std", torch.ones(len(CHANNELS)))
@@ -115,6 +133,8 @@ class BevSegmentationModule(L.LightningModule):
     def _loss(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         logits, aux = self.net(x, with_aux=True)
         loss = masked_cross_entropy(logits, y, self.class_weight)
+        if self.hparams.dice_weight:
+            loss = loss + self.hparams.dice_weight * masked_dice_loss(logits, y, self._dice_idx)
         if aux is not None and self.hparams.aux_weight:
             loss = loss + self.hparams.aux_weight * masked_cross_entropy(aux, y, self.class_weight)
         return loss, logits

@@ -16,7 +16,8 @@ from torch import nn
 from src.data.bev.datamodule import BevDataModule, SeededSampler
 from src.data.bev.frames import IGNORE_INDEX
 from src.models.bev_deeplab import BevDeepLab, widen_first_conv
-from src.models.bev_segmentation_module import BevSegmentationModule, confusion, masked_cross_entropy, scores
+from src.models.bev_segmentation_module import (BevSegmentationModule, confusion, masked_cross_entropy,
+                                                masked_dice_loss, scores)
 from src.models.onnx_export import export_onnx
 from src.runtime.bev_segmenter import BevSegmenter, normalise, window_starts
 from src.runtime.onnx_model import ModelMetadataError
@@ -110,6 +111,35 @@ def test_loss_ignores_invalid_cells():
     assert (logits.grad[:, :, :2] == 0).all() and logits.grad[:, :, 2:].abs().sum() > 0
     none = torch.full((1, 6, 6), IGNORE_INDEX)
     assert masked_cross_entropy(logits[:1], none).item() == 0.0
+
+
+def test_dice_loss_known_answer_and_mask():
+    y = torch.tensor([[[3, 3, 1, IGNORE_INDEX]]])  # (1, 1, 4): two lane-line cells, one road, one without data
+    perfect = torch.full((1, 4, 1, 4), -20.0)
+    perfect[0, 3, 0, :2] = perfect[0, 1, 0, 2] = 20.0
+    perfect[0, 3, 0, 3] = 20.0  # a confident lane line where there is no data: masked out
+    assert masked_dice_loss(perfect, y, [3], eps=0.0).item() == pytest.approx(0.0, abs=1e-6)
+    half = perfect.clone()
+    half[0, 3, 0, 1], half[0, 1, 0, 1] = -20.0, 20.0  # one of the two lane cells missed: Dice 2*1/(1+2)
+    assert masked_dice_loss(half, y, [3], eps=0.0).item() == pytest.approx(1 - 2 / 3, abs=1e-6)
+    logits = torch.zeros(1, 4, 1, 4, requires_grad=True)
+    masked_dice_loss(logits, y, [3]).backward()
+    assert (logits.grad[..., 3] == 0).all() and logits.grad[..., :3].abs().sum() > 0
+
+
+def test_dice_term_enters_the_training_loss():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    frames = [synthetic_frame(rng) for _ in range(2)]
+    x = torch.from_numpy(normalise(np.stack([f[0] for f in frames]), np.full(6, 0.4), np.full(6, 0.3)))
+    y = torch.from_numpy(np.stack([f[1] for f in frames]).astype(np.int64))
+    plain_ce = BevSegmentationModule(net=TINY_NET).eval()
+    with_dice = BevSegmentationModule(net=TINY_NET, dice_weight=0.5).eval()
+    with_dice.load_state_dict(plain_ce.state_dict())
+    (a, logits), (b, _) = plain_ce._loss(x, y), with_dice._loss(x, y)
+    assert b.item() == pytest.approx(a.item() + 0.5 * masked_dice_loss(logits, y, [3]).item(), rel=1e-5)
+    with pytest.raises(ValueError, match="dice_classes"):
+        BevSegmentationModule(net=TINY_NET, dice_classes=["lane"])
 
 
 def test_inputs_at_no_data_cells_do_not_reach_the_network():
