@@ -3,7 +3,10 @@
 - ONNX on one CPU thread, batch 1: frames/s against the sensor's 126 Hz and against the same
   model in torch (1 thread, eval, no grad);
 - the window datamodule: samples/s of one worker (batch assembly from the packed runs);
-- CPU training throughput: samples/s of optimiser steps at the default size.
+- CPU training throughput: samples/s of optimiser steps at the default size;
+- the runtime localizer in tracking (``LGPRNetLocalizer.localize`` on a packed map, one coarse
+  pose per target frame): target frames/s at 1-4 window phases (batch = phases), against
+  126 Hz; the weather benchmark localizes every 2nd sweep (63 Hz).
 
 python experiments/bench_lgprnet.py [--onnx model.onnx] [--repeats 5]
 Writes experiments/results/bench_lgprnet.json. Without --onnx, the default-size network
@@ -99,6 +102,28 @@ def main() -> None:
         results["cpu_training_samples_per_s_1thread"] = bs * rate(step, 5, args.repeats)
         results["datamodule_vs_training"] = (results["datamodule_samples_per_s_per_worker"]
                                              / results["cpu_training_samples_per_s_1thread"])
+    map_dir, target_dir = packed / "run_0011", packed / "run_0012"
+    if (map_dir / "manifest.json").exists() and (target_dir / "manifest.json").exists():
+        from src.data.grounded.packer import open_packed
+        from src.runtime.lgpr_windows_np import WindowGeometry
+        from src.runtime.lgprnet_localizer import LGPRNetLocalizer
+
+        run = open_packed(target_dir)
+        frames, p = run.frames("gmr"), run.poses
+        truth = np.stack([p["x"], p["y"], p["yaw"]], -1)
+        rows = np.linspace(len(run) // 4, 3 * len(run) // 4, 64).astype(int)
+        for phases in (1, 2, 3, 4):
+            loc = LGPRNetLocalizer.from_packed(onnx_path, map_dir, geometry=WindowGeometry(**module.geometry),
+                                               min_probability=0.0, phases=phases)
+            it = iter(np.resize(rows, 100_000))
+
+            def localize_one():
+                i = next(it)
+                loc.localize(frames[i], truth[i])
+
+            hz = rate(localize_one, 50, args.repeats)
+            results[f"localizer_tracking_hz_phases_{phases}"] = hz
+            results[f"localizer_phases_{phases}_vs_sensor_126hz"] = hz / SENSOR_HZ
     results["machine"] = {"cpu": platform.processor() or platform.machine(), "torch": torch.__version__,
                           "note": "shared 2-core CPU; medians of blocks"}
     results["onnx"] = str(onnx_path)

@@ -6,7 +6,8 @@ Two evaluations of a trained checkpoint (thesis 5.7.4 protocol on the synthetic 
    weather, the same for the window-centre baseline, and the AUC of the in-window probability;
 2. causal runs (``src.runtime.lgprnet_localizer.localize_run`` on the exported ONNX): each test
    target run against the clear map of its route, prior = previous estimate (GPS at the start and
-   after a no-fix, searched over +-``--acquire-m`` along the track; the benchmark's tracking gate).
+   after a no-fix, searched over +-``--acquire-m`` along the track; the benchmark's tracking gate
+   and window phases).
 
 python experiments/lgprnet_eval.py --ckpt logs/train/runs/.../checkpoints/last.ckpt [--onnx model.onnx]
 Writes experiments/results/lgprnet_eval.json.
@@ -49,7 +50,7 @@ def window_eval(module, dm, split: str) -> dict:
     return out
 
 
-def causal_eval(onnx_path: Path, dm, geom, every: int, acquire_m: float, gate_m) -> dict:
+def causal_eval(onnx_path: Path, dm, geom, every: int, acquire_m: float, gate_m, phases: int = 1) -> dict:
     from src.data.grounded.reader import parse_runs_csv
     from src.data.lgpr_windows import select_pairs
     from src.runtime.lgprnet_localizer import LGPRNetLocalizer, localize_run
@@ -59,7 +60,8 @@ def causal_eval(onnx_path: Path, dm, geom, every: int, acquire_m: float, gate_m)
     cache = {}
     for m, t in select_pairs(runs, dm.split, "test"):
         if m.run_id not in cache:
-            cache[m.run_id] = LGPRNetLocalizer.from_packed(onnx_path, dm.packed_root / m.dirname, geometry=geom)
+            cache[m.run_id] = LGPRNetLocalizer.from_packed(onnx_path, dm.packed_root / m.dirname, geometry=geom,
+                                                         phases=phases)
         res = localize_run(cache[m.run_id], dm.packed_root / t.dirname, every=every, acquire_m=acquire_m,
                            gate_m=tuple(gate_m) if gate_m else None)
         ok = res["ok"]
@@ -87,6 +89,8 @@ def main() -> None:
     ap.add_argument("--acquire-m", type=float, default=2.0, help="search +-this along the track from a GPS prior")
     ap.add_argument("--gate-m", type=float, nargs=2, default=(0.5, 0.25),
                     help="tracking gate (along, lateral) as configs/benchmark/weather.yaml lgprnet_gate_m")
+    ap.add_argument("--phases", type=int, default=3,
+                    help="window phases per coarse window, as configs/benchmark/weather.yaml lgprnet_phases")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/lgprnet_eval.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -101,7 +105,8 @@ def main() -> None:
                               batch_size=64, val_batches=args.test_batches, test_batches=args.test_batches, seed=1234)
     results = {"ckpt": str(args.ckpt), "val": window_eval(module, dm, "val"), "test": window_eval(module, dm, "test")}
     if args.onnx is not None:
-        results["causal_test"] = causal_eval(args.onnx, dm, WindowGeometry(**module.geometry), args.every, args.acquire_m, args.gate_m)
+        results["causal_test"] = causal_eval(args.onnx, dm, WindowGeometry(**module.geometry), args.every, args.acquire_m, args.gate_m,
+                                           args.phases)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(json.dumps(results, indent=2))

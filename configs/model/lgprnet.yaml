@@ -25,6 +25,9 @@ model:
   corr_shifts: [-4.0, -3.5, -3.0, -2.5, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
   corr_stretches: [0.917, 0.943, 0.971, 1.0, 1.03, 1.06, 1.09]
   corr_hidden: 128
+  # ours: false = the lateral output is the correlation peak (sub-channel), the fc refines longitudinal,
+  # rotation and in-window only; on held-out windows the fc's lateral offset added error (src/models/lgprnet.py)
+  lateral_refine: false
   aux_hidden: 64            # aux head fc width (GoogLeNet: 1024)
   dropout: 0.1
   aux_dropout: 0.1

@@ -17,10 +17,19 @@ lateral shifts and at depth stretches (rain slows the wave and stretches the fra
 5.7.4). ``CorrelationPeak`` locates their peak to a fraction of a frame and of a channel; the
 main fc (fed the trunk's pooled features, an MLP of the correlations and the peak) then refines
 that peak: its longitudinal and lateral outputs are offsets of the peak's logits, its in-window
-logit an offset of a learned affine map of the best correlation. The thesis
-network learns such comparisons from 100k windows per run on a GPU; on the CPU budget of the
+logit an offset of a learned affine map of the best correlation. The thesis network
+learns such comparisons from 100k windows per run on a GPU; on the CPU budget of the
 default training the trunk alone does not (its lateral output stayed at the window-centre
 baseline), and the explicit correlations give the heads the peak positions to interpolate.
+
+With ``lateral_refine=False`` (the default config) the lateral output is the correlation peak
+itself and the fc has three outputs (longitudinal, rotation, in-window). Why: on held-out windows
+whose target lies near a window frame (what the runtime's window phases deliver,
+``src.runtime.lgprnet_localizer``) the fc's lateral offset made the lateral error worse, not
+better (mean |e| clear 0.026 against the peak's 0.025 m, snow 0.021 against 0.018 m, val route;
+the default CPU training fits it to the heavy tail of targets between frames), while the peak is
+sub-channel already (its parabola through the 0.5-channel steps; finer steps, the best frame's own
+profile or a linear-domain parabola changed the error by 1 mm or less).
 
 Channel widths are GoogLeNet's (torchvision ``Inception`` blocks are reused) times ``width``
 (conv1/conv2 times ``stem_width``); ``width=1`` is the thesis-sized network, smaller values keep
@@ -205,8 +214,11 @@ class LGPRNet(nn.Module):
                  width: float = 1.0, aux_hidden: int = 1024, dropout: float = 0.4, aux_dropout: float = 0.7,
                  stem_width: float | None = None, conv1_stride: tuple[int, int] = (1, 2),
                  pairing_shifts: tuple[int, ...] = (), corr_shifts: tuple[float, ...] = (),
-                 corr_stretches: tuple[float, ...] = (1.0,), corr_hidden: int = 128):
+                 corr_stretches: tuple[float, ...] = (1.0,), corr_hidden: int = 128, lateral_refine: bool = True):
         super().__init__()
+        if not lateral_refine and not corr_shifts:
+            raise ValueError("lateral_refine=False takes the lateral output from the correlation peak: needs corr_shifts")
+        self.lateral_refine = bool(lateral_refine)
         self.input_shape = (num_frames, num_channels, num_depth_bins)
         # the stem compares the target with every window frame, so it may be kept wider than the rest
         c1, c3 = _scaled(64, stem_width or width), _scaled(192, width)
@@ -237,7 +249,7 @@ class LGPRNet(nn.Module):
             ("avgpool", nn.AdaptiveAvgPool2d((1, 1))),
             ("flatten", nn.Flatten(1)),
             ("dropout", nn.Dropout(dropout)),
-            ("fc", nn.Linear(n + (corr_hidden // 2 + 5 if corr_shifts else 0), len(POSE_NAMES) + 1)),
+            ("fc", nn.Linear(n + (corr_hidden // 2 + 5 if corr_shifts else 0), len(POSE_NAMES) + int(self.lateral_refine))),
         ]
         assert len(layers) == N_LAYERS
         self.layers = nn.ModuleDict(layers)
@@ -283,8 +295,12 @@ class LGPRNet(nn.Module):
             pose, in_window_logit = torch.sigmoid(x[:, :3]), x[:, 3]
         else:  # the fc refines the correlation peak: its outputs are offsets of the priors' logits
             prior = torch.logit(peak[:, :2].clamp(0.01, 0.99))
-            pose = torch.sigmoid(torch.cat([x[:, :2] + prior, x[:, 2:3]], 1))
-            in_window_logit = x[:, 3] + self.in_window_gain * (peak[:, 3] - self.in_window_r0)
+            if self.lateral_refine:
+                pose = torch.sigmoid(torch.cat([x[:, :2] + prior, x[:, 2:3]], 1))
+            else:  # fc columns: longitudinal offset, rotation, in-window; lateral: the peak itself
+                pose = torch.cat([torch.sigmoid(x[:, :1] + prior[:, :1]), peak[:, 1:2].clamp(0.0, 1.0),
+                                  torch.sigmoid(x[:, 1:2])], 1)
+            in_window_logit = x[:, -1] + self.in_window_gain * (peak[:, 3] - self.in_window_r0)
         if self.training:
             return pose, in_window_logit, aux[0], aux[1]
         return pose, in_window_logit

@@ -67,7 +67,7 @@ class LGPRNetModule(L.LightningModule):
                  aux_hidden: int = 1024, dropout: float = 0.4, aux_dropout: float = 0.7,
                  stem_width: float | None = None, conv1_stride: Sequence[int] = (1, 2),
                  pairing_shifts: Sequence[int] = (), corr_shifts: Sequence[float] = (),
-                 corr_stretches: Sequence[float] = (1.0,), corr_hidden: int = 128,
+                 corr_stretches: Sequence[float] = (1.0,), corr_hidden: int = 128, lateral_refine: bool = True,
                  loss_weights: Sequence[float] = (0.5, 0.25, 0.25), pose_weights: Sequence[float] = EQ61_WEIGHTS,
                  in_window_weight: float = 0.5, lr: float = 1e-3, weight_decay: float = 1e-4,
                  torch_threads: int | None = None, name: str = "lgprnet", **_ignored: Any):
@@ -82,7 +82,8 @@ class LGPRNetModule(L.LightningModule):
         self.net = LGPRNet(n_frames, num_channels, num_depth_bins, width=width, aux_hidden=aux_hidden,
                            dropout=dropout, aux_dropout=aux_dropout, stem_width=stem_width,
                            conv1_stride=tuple(conv1_stride), pairing_shifts=tuple(pairing_shifts),
-                           corr_shifts=tuple(corr_shifts), corr_stretches=tuple(corr_stretches), corr_hidden=corr_hidden)
+                           corr_shifts=tuple(corr_shifts), corr_stretches=tuple(corr_stretches), corr_hidden=corr_hidden,
+                           lateral_refine=lateral_refine)
         self.register_buffer("pose_w", torch.tensor(list(pose_weights), dtype=torch.float32), persistent=False)
         self.example_input_array = torch.zeros(1, n_frames, num_channels, num_depth_bins)
         self._eval: dict[str, list] = {}

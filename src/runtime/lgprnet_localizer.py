@@ -16,6 +16,18 @@ only +-length/2 along the track, less than the GPS error can be (``sensors.lgpr_
 to ``search_m`` either side, run as one batch, and the one with the highest in-window
 probability gives the fix (beyond the thesis: the use 5.6.2's future-work output is meant for).
 
+Window phases (``phases`` > 1, ours): each window is also built with its frames moved along the
+track by k / ``phases`` of the frame spacing (length / (N_W - 1), 0.44 m at the default), run in
+the same batch, and the most probable window gives the fix. Why: the synthetic ground decorrelates
+within a fraction of the 0.44 m frame spacing, so a target halfway between two window frames has
+no frame that sees its ground; on held-out windows its lateral error is then 2-3x that of a
+target on a frame (0.05-0.08 m against 0.02-0.03 m mean; longitudinal 0.16-0.23 m against
+0.06-0.09 m). Finer lateral shifts in the network do not cure this (uniform windows: 0.031
+against 0.032 m); a second window half a spacing over puts a frame within a quarter spacing of
+every target, and the in-window probability, which rises with the best correlation, picks it
+(held-out windows, tracking-sized prior errors: clear lateral mean 0.026 to 0.021 m, RMSE 0.039
+to 0.026 m). Cost: one more window per phase in the batch (``experiments/bench_lgprnet.py``).
+
 ``localize_run`` runs it causally along a packed target run (each estimate uses only frames up
 to its time, 6.3.1), with the tracking policy of the correlation localizer's run
 (``src.estimators.lgpr_correlation.localize_run``): the prior is the last fix moved by a
@@ -25,7 +37,9 @@ at the start, it is the LGPR unit's own GPS (``lgpr_utm_x, lgpr_utm_y, lgpr_yaw`
 over ``acquire_m``. While tracking, a fix farther than ``gate_m`` (along, lateral) from the
 prediction is "no fix" (an innovation gate: the correlation localizer's tracking search cannot
 leave its +-0.25 m region either); a wrong track then ends by ``lost_after_s`` and GPS
-re-acquisition.
+re-acquisition. A fix found by a search (the frame before had none) outside that gate starts a
+new track: the velocity forgets the old fixes (else one false fix, e.g. a target before the map
+start, and the next right one make a velocity of metres per frame that leads the prior away).
 """
 
 from __future__ import annotations
@@ -83,11 +97,15 @@ class LGPRNetLocalizer:
         geometry: window constants the model must have been trained with.
         min_probability: in-window probability below which the result is "no fix".
         max_offset_m: coarse poses farther than this from the map track are "no fix".
+        phases: windows per coarse window, moved by k / phases of the frame spacing (module docstring).
     """
 
     def __init__(self, model_path: str | Path, map_frames: np.ndarray, map_poses: np.ndarray,
                  geometry: WindowGeometry | None = None, min_probability: float = 0.5, max_offset_m: float = 2.0,
-                 array_offset_m: float = ARRAY_OFFSET_M, threads: int = 1):
+                 array_offset_m: float = ARRAY_OFFSET_M, threads: int = 1, phases: int = 1):
+        if int(phases) != phases or phases < 1:
+            raise ValueError(f"phases: {phases!r}, expected an integer >= 1")
+        self.phases = int(phases)
         self.geom = geometry or WindowGeometry()
         self.model = OnnxModel(model_path, expected=expected_metadata(self.geom), threads=threads)
         self.track = MapTrack(map_frames, vehicle_to_array(map_poses, array_offset_m))
@@ -106,10 +124,10 @@ class LGPRNetLocalizer:
         return cls(model_path, run.frames("gmr"), np.stack([p["x"], p["y"], p["yaw"]], -1), **kwargs)
 
     def window(self, coarse_pose, search_m: float = 0.0) -> tuple[np.ndarray | None, str]:
-        """Window indices (K, N_W) around a coarse vehicle pose (K = 1 unless ``search_m`` > 0: the
-        windows centred every half window length within +-``search_m``), each moved inward where
-        it would run off the map, or (None, reason) for a coarse pose more than half a window
-        beyond either end."""
+        """Window indices (K, N_W) around a coarse vehicle pose (K = ``phases`` unless ``search_m`` > 0:
+        then the windows centred every half window length within +-``search_m``, each in every
+        phase), each moved inward where it would run off the map, or (None, reason) for a coarse
+        pose more than half a window beyond either end."""
         coarse = np.asarray(coarse_pose, dtype=float)
         if coarse.shape != (3,) or not np.isfinite(coarse).all():
             return None, f"coarse pose {coarse.shape} not a finite (x, y, yaw)"
@@ -121,6 +139,11 @@ class LGPRNetLocalizer:
             return None, f"coarse pose {s[0]:.1f} m along a {self.track.length:.1f} m map: past the end of the map"
         n = int(np.ceil(max(float(search_m), 0.0) / half))
         offsets = np.linspace(-n, n, 2 * n + 1) * min(half, float(search_m) / max(n, 1))
+        if self.phases > 1:  # phase k of p moves the frames k/p of a spacing (k > p/2: backwards)
+            k = np.arange(self.phases)
+            spacing = self.geom.length_m / max(self.geom.n_window - 1, 1)
+            phase = np.where(k <= self.phases // 2, k, k - self.phases) * spacing / self.phases
+            offsets = (offsets[:, None] + phase[None, :]).ravel()
         # near a map end the window is moved inward (the target may lie anywhere in it), not dropped
         centres = np.unique(np.clip(s[0] + offsets, half, max(half, self.track.length - half)).round(3))
         idx, valid = self.track.window_indices(centres, self.geom)
@@ -165,6 +188,13 @@ def _velocity(hist: list[tuple[float, float, float]], window_s: float) -> np.nda
     return np.polyfit(h[:, 0] - h[-1, 0], h[:, 1:], 1)[0]
 
 
+def _outside(pose: np.ndarray, prediction: np.ndarray, gate_m: tuple[float, float]) -> bool:
+    """Whether ``pose`` lies outside the (along, lateral) gate about ``prediction`` (x, y, yaw)."""
+    c, s_ = np.cos(prediction[2]), np.sin(prediction[2])
+    dx, dy = pose[0] - prediction[0], pose[1] - prediction[1]
+    return bool(abs(c * dx + s_ * dy) > gate_m[0] or abs(-s_ * dx + c * dy) > gate_m[1])
+
+
 def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, every: int = 1,
                  acquire_m: float = 0.0, lost_after_s: float = 0.5, velocity_window_s: float = 0.25,
                  gate_m: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
@@ -202,11 +232,10 @@ def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, eve
             prior[k], search, source[k] = gps[i], acquire_m, "gps"
             hist.clear()
         fix = localizer.localize(frames[i], prior[k], search_m=search)
-        if fix.ok and gate_m is not None and source[k] == "track" and prev_ok:
-            c, s_ = np.cos(prior[k][2]), np.sin(prior[k][2])
-            dx, dy = fix.pose[0] - prior[k][0], fix.pose[1] - prior[k][1]
-            if abs(c * dx + s_ * dy) > gate_m[0] or abs(-s_ * dx + c * dy) > gate_m[1]:
-                fix = _no_fix("fix outside the tracking gate", fix.probability)
+        if fix.ok and gate_m is not None and source[k] == "track" and prev_ok and _outside(fix.pose, prior[k], gate_m):
+            fix = _no_fix("fix outside the tracking gate", fix.probability)
+        if fix.ok and search > 0 and source[k] == "track" and gate_m is not None and _outside(fix.pose, prior[k], gate_m):
+            hist.clear()  # a searched fix away from the old track starts a new one: its velocity must not mix both
         ok[k], prob[k], prev_ok = fix.ok, fix.probability, fix.ok
         if fix.ok:
             est[k] = last_pose = fix.pose

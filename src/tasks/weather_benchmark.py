@@ -170,7 +170,8 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
             from src.runtime.lgprnet_localizer import localize_run as lgprnet_run
 
             loc = LGPRNetLocalizer.from_packed(onnx, map_dir, geometry=_geometry(b, onnx),
-                                               min_probability=float(b.lgprnet_min_probability))
+                                               min_probability=float(b.lgprnet_min_probability),
+                                               phases=int(b.get("lgprnet_phases", 1)))
             t0 = time.perf_counter()
             r = lgprnet_run(loc, tgt_dir, every=int(b.every), acquire_m=float(b.get("lgprnet_acquire_m", 0.0)),
                             lost_after_s=float(b.get("lgprnet_lost_after_s", 0.5)),

@@ -121,3 +121,29 @@ def test_acquisition_takes_the_most_probable_window(tiny_onnx):
     loc.model = lambda x: (np.full((len(x), 3), 0.5, dtype=np.float32), np.full(len(x), 0.2))
     fix = loc.localize(frames[100], (6.1, 0.0, 0.0), search_m=2.0)
     assert not fix.ok and "in-window probability 0.20" in fix.reason
+
+
+def test_window_phases_move_the_frames_by_fractions_of_a_spacing(tiny_onnx):
+    frames, poses = straight_track()  # 10 m along +x, frames 5 cm apart
+    spacing = 3.5 / 8
+    for phases, want in ((2, [0.0, spacing / 2]), (4, [-spacing / 4, 0.0, spacing / 4, spacing / 2])):
+        loc = LGPRNetLocalizer(tiny_onnx[0], frames, poses, min_probability=0.0, phases=phases)
+        idx, _ = loc.window((6.1, 0.0, 0.0))
+        centres = 0.5 * (loc.track.s[idx[:, 0]] + loc.track.s[idx[:, -1]])
+        np.testing.assert_allclose(centres - 6.1, want, atol=0.03)
+        idx, _ = loc.window((6.1, 0.0, 0.0), search_m=2.0)
+        assert len(idx) == 5 * phases
+    loc = LGPRNetLocalizer(tiny_onnx[0], frames, poses, min_probability=0.0, phases=2)
+    assert len(loc.window((0.5, 0.0, 0.0))[0]) == 1  # at the map start both phases clip to the first window
+    for bad in (0, 1.5):
+        with pytest.raises(ValueError, match="phases"):
+            LGPRNetLocalizer(tiny_onnx[0], frames, poses, phases=bad)
+
+
+def test_the_most_probable_phase_gives_the_fix(tiny_onnx):
+    frames, poses = straight_track()
+    loc = LGPRNetLocalizer(tiny_onnx[0], frames, poses, min_probability=0.5, phases=2)
+    loc.model = lambda x: (np.full((len(x), 3), 0.5, dtype=np.float32), np.array([0.6, 0.9][: len(x)]))
+    fix = loc.localize(frames[100], (6.1, 0.0, 0.0))
+    assert fix.ok and fix.probability == pytest.approx(0.9)
+    np.testing.assert_allclose(fix.pose, [6.1 + 3.5 / 16, 0.0, 0.0], atol=0.03)  # the second phase's centre

@@ -142,3 +142,33 @@ def test_correlation_peak_known_answers():
     assert lat == pytest.approx(0.5 + 0.7 / 11, abs=1e-4)    # 0.7 channels = 0.7 / 11 of the array
     assert stretch == pytest.approx(0.5) and best == pytest.approx(float(r.max()))
     assert mean == pytest.approx(float(r.mean()))
+
+
+def test_lateral_from_the_correlation_peak_without_refinement():
+    from src.models.lgprnet import LGPRNet
+
+    kw = dict(width=0.0625, aux_hidden=8, corr_shifts=(-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0),
+              corr_stretches=(0.95, 1.0, 1.05))
+    net = LGPRNet(lateral_refine=False, **kw).eval()
+    assert net.layers["fc"].out_features == 3            # longitudinal, rotation, in-window
+    assert LGPRNet(**kw).layers["fc"].out_features == 4  # the refining fc also offsets the lateral peak
+    g = torch.Generator().manual_seed(3)
+    x = torch.randn(2, 10, 11, 369, generator=g)
+    x[:, 4, 1:] = x[:, -1, :-1]                           # frame 4: the target one channel higher
+    pose, _ = net(x)
+    peak = net.corr_peak(net.corr(x))
+    torch.testing.assert_close(pose[:, 1], peak[:, 1])
+    assert pose[:, 1].tolist() == pytest.approx([0.5 + 1.0 / 11] * 2, abs=0.02)  # +1 channel = +1/11 label
+    with pytest.raises(ValueError, match="lateral_refine=False"):
+        LGPRNet(width=0.0625, aux_hidden=8, lateral_refine=False)
+
+
+def test_lateral_peak_model_exports_to_onnx(tmp_path):
+    from src.models.onnx_export import export_onnx
+    from tests.lgprnet.conftest import TINY
+
+    module = tiny_module()
+    module = type(module)(geometry=module.geometry, **{**TINY, "lateral_refine": False}).eval()
+    report = export_onnx(module, module.example_input_array, tmp_path / "m.onnx", *module.onnx_io_names(),
+                         metadata=module.onnx_metadata())
+    assert report.max_abs_diff <= 1e-4
