@@ -38,6 +38,7 @@ sim:
   rmse_range: 30.0           # 3.4.3
   goal_timeout: 600.0        # ours
   stuck_timeout: 20.0        # ours
+  max_failed_goals: 10       # ours: goals given up in a row without moving -> the run ends (log.aborted)
   intervention_cooldown: 3.0 # ours
   reference_wander_std: 0.3  # ours: human-like lateral wander of the reference driver
   reference_wander_length: 40.0   # ours

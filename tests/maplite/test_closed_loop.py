@@ -150,3 +150,21 @@ def test_perceived_road_ending_ahead_stops_the_car(scenario):
     assert local[:, 0].max() < 8.0                                    # the path ends at the road's end
     ahead = float(to_frame(stack.ekf.pose, stack.stop_odom[None])[0, 0]) - stack.p.road_end_margin
     assert stack.v_cmd <= np.sqrt(2 * stack.p.speed.a_decel * max(ahead, 0.0)) + 1e-9 and not stack.faults
+
+
+def test_random_destinations_are_intersections_and_a_car_that_cannot_go_on_ends_its_run(scenario):
+    from src.sim.maplite.closed_loop import RandomGoalSampler
+    sampler = RandomGoalSampler(scenario, min_distance=200.0)
+    rng = np.random.default_rng(0)
+    goals = {tuple(sampler(rng, np.array([0.0, 0.0, 0.0]))) for _ in range(50)}
+    assert goals == {(150.0, 200.0)}                     # node 4: the only intersection >= 200 m away
+    # none far enough: any intersection, never a corner (degree 2) or the detached road's ends
+    assert {tuple(sampler(rng, np.array([150.0, 100.0, 0.0]))) for _ in range(50)} == {(150.0, 0.0), (150.0, 200.0)}
+    # every destination on the detached road: each one fails where the car stands, and the run ends
+    # after max_failed_goals of them instead of sampling goals forever
+    start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([90.0, 0.0]))
+    log = drive(scenario, start, [np.array([850.0, 0.0])], StackParams.from_dict(FAST),
+                sim=SimParams(max_failed_goals=4, stuck_timeout=1.0), sensors=SensorParams(n_points=600),
+                seed=1, min_km=5.0, goal_sampler=lambda r, pose: np.array([850.0, 0.0]), max_time=600.0)
+    assert log.aborted.startswith("stuck at") and log.goals_failed == 4 and log.goals_reached == 0
+    assert log.t[-1] < 60.0 and not log.faults

@@ -42,6 +42,7 @@ class SimParams:
     rmse_range: float = 30.0         # 3.4.3: RMSE over the map in sensor range
     goal_timeout: float = 600.0      # ours: give up a goal after this long
     stuck_timeout: float = 20.0      # ours: stopped this long without arriving -> next goal
+    max_failed_goals: int = 10       # ours: this many goals in a row given up within 5 m of each other -> end the run
     intervention_cooldown: float = 3.0   # ours
     reference_wander_std: float = 0.3    # ours: human lateral wander (m)
     reference_wander_length: float = 40.0  # ours: its along-road correlation length (m)
@@ -147,13 +148,14 @@ class RunLog:
     faults: list = field(default_factory=list)
     counts: dict = field(default_factory=dict)
     routes_true: list = field(default_factory=list)
+    aborted: str = ""                 # why the run ended before its distance / goals were done ("" = it did not)
 
     def summary(self) -> dict:
         rb, ra = np.array(self.rmse_before), np.array(self.rmse_after)
         ok = np.isfinite(rb) & np.isfinite(ra)
         return {"km": self.distance_m / 1000, "interventions": len(self.interventions),
                 "intersections": len(self.traversals), "goals_reached": self.goals_reached,
-                "goals_failed": self.goals_failed,
+                "goals_failed": self.goals_failed, "aborted": self.aborted,
                 "rmse_before_mean": float(np.mean(rb[ok])) if ok.any() else np.nan,
                 "rmse_after_mean": float(np.mean(ra[ok])) if ok.any() else np.nan,
                 "rmse_reduction": float(1 - np.mean(ra[ok]) / np.mean(rb[ok])) if ok.any() else np.nan,
@@ -210,20 +212,37 @@ def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | Non
         log.routes_true.append(true_pts)
         return True
 
+    failed_in_a_row: list = []       # true positions of the goals given up in a row
+
+    def give_up() -> bool:
+        """Count a failed goal; True when the run must end: a car that gives up goal after goal
+        without moving cannot go on (e.g. it faces a dead end it cannot turn in), so the run ends and
+        says so instead of sampling goals forever."""
+        log.goals_failed += 1
+        failed_in_a_row.append(veh.pose[:2].copy())
+        recent = np.array(failed_in_a_row[-sim.max_failed_goals:])
+        if len(recent) >= sim.max_failed_goals and np.ptp(recent, axis=0).max() < 5.0:
+            log.aborted = (f"stuck at {np.round(veh.pose[:2], 1).tolist()}: {sim.max_failed_goals} goals "
+                           f"in a row given up without moving")
+            return True
+        return False
+
     def advance_goal(reached: bool) -> bool:
         nonlocal goal_i
         if reached:
             log.goals_reached += 1
+            failed_in_a_row.clear()
             if ref is not None:
                 log.traversals.extend(ref.intersections)
-        else:
-            log.goals_failed += 1
+        elif give_up():
+            return False
         goal_i += 1
         more = (min_km is None or log.distance_m / 1000 < min_km) or len(log.traversals) < min_intersections
         if goal_i >= len(goals) and goal_sampler is not None and more:
             goals.append(goal_sampler(rng, stack.map_pose() if stack is not None else veh.pose))
         while goal_i < len(goals) and not start_goal():
-            log.goals_failed += 1
+            if give_up():
+                return False
             goal_i += 1
             if goal_i >= len(goals) and goal_sampler is not None:
                 goals.append(goal_sampler(rng, stack.map_pose() if stack is not None else veh.pose))
@@ -306,11 +325,18 @@ def _true_to_sd(scenario: Scenario, xy) -> np.ndarray:
 
 
 class RandomGoalSampler:
-    """Random destination (3.4.4): a graph node at least ``min_distance`` away in the map frame.
+    """Random destination (3.4.4): an intersection node (degree >= 3) at least ``min_distance`` away in the map
+    frame. Intersections only: a car stopped at a terminal (a cul-de-sac or a road cut by the map
+    extract's edge) can only leave it by a U-turn, which neither the planner nor the car makes.
     A class (not a closure) so that benchmark jobs can be sent to worker processes."""
 
     def __init__(self, scenario: Scenario, min_distance: float = 400.0):
-        self.nodes = np.array([v.xy for v in scenario.map.nodes.values()])
+        degree = scenario.map.degree()
+        nodes = [v.xy for n, v in scenario.map.nodes.items() if degree[n] >= 3]
+        if not nodes:
+            raise ValueError(f"RandomGoalSampler: the SD map {scenario.map.source!r} has no intersection "
+                             f"(a node of degree >= 3) to use as a destination")
+        self.nodes = np.array(nodes)
         self.min_distance = min_distance
 
     def __call__(self, rng, pose_map) -> np.ndarray:

@@ -301,7 +301,7 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
         rl = logs[("random", 0)]
         report["random_destinations"] = {"km": rl.distance_m / 1000, "intersections": len(rl.traversals),
                                          "interventions": len(rl.interventions), "goals_reached": rl.goals_reached,
-                                         "goals_failed": rl.goals_failed, "faults": len(rl.faults)}
+                                         "goals_failed": rl.goals_failed, "faults": len(rl.faults), "aborted": rl.aborted}
         plot_run(sc, rl, out.parent / "maplite_random_destinations.png",
                  f"MapLite random destinations: {rl.distance_m / 1000:.1f} km, {len(rl.traversals)} intersections, "
                  f"{len(rl.interventions)} interventions")
