@@ -10,6 +10,11 @@ batch_size: 2               # ours: 44 steps/epoch instead of 22 at the same cos
                             # 0.5 on lane lines: lane line 0.650 -> 0.751, intersection 0.896 -> 0.867, overall 0.933 -> 0.930)
 crops_per_epoch: 88         # ours: training items (frames or crops) drawn per epoch; 10 x 88 whole frames
                             # = ~10-11 CPU min at torch_threads 1 (48: ~6 min), inside the 15 min CPU budget
+oversample: null            # ours: {class: factor}: train frames whose labels contain the class are drawn factor x
+                            # as often (only the Karlsruhe train map has intersections; 85 of 185 frames). Held-out,
+                            # default model, {intersection: 3.0} (~63 % of drawn frames instead of ~46 %):
+                            # overall 0.937, road 0.843, intersection 0.886, lane line 0.692 (default: 0.941 /
+                            # 0.870 / 0.874 / 0.693): within the run-to-run swing, so off
 val_batch_size: 2
 limit_val: 16               # ours: whole validation frames scored per epoch (null: all)
 limit_test: null            # null: every held-out frame

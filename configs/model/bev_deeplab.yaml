@@ -31,6 +31,8 @@ model:
                              #   1.5 on [intersection, lane_line]: 0.938 / 0.817 / 0.918 / 0.653
                              # ~46 % of Starnberg's lane-line cells are unpainted dash gaps (intensity = road):
                              # recall there 0.16 without Dice, 0.47-0.56 with it; painted cells 0.73 -> 0.85-0.89
+  dice_class_weights: null   # ours: per-class factors on the Dice terms, aligned with dice_classes (null: all 1);
+                              #   [1.5, 1.0]: 0.939 / 0.892 / 0.847 / 0.694 (more road, less intersection)
   aux_weight: 0.4             # torchvision's aux loss weight (used when net.aux)
   example_shape: [128, 128]   # replaced by the dataset's grid at setup (the exported ONNX input H, W)
   torch_threads: 1            # ours: one intra-op thread per process on the shared 2-core CPU; null = torch default

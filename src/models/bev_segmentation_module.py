@@ -4,9 +4,10 @@
 over the four classes with ``ignore_index`` 255, so cells without sensor data are excluded
 (4.3.2), optional class weights (a list, or ``auto``: the train split's class frequencies to the
 power ``-class_weight_power``, normalised to mean 1), plus ``dice_weight`` x a soft Dice loss on the
-``dice_classes`` (ours: lane lines are one cell wide and ~1 % of the cells, so the per-cell cross-entropy
-barely rewards finding them), plus ``aux_weight`` x the FCN auxiliary head's loss when the network has
-one. AdamW with a cosine (or poly) schedule over the run's steps.
+``dice_classes`` (each class's term scaled by ``dice_class_weights``, then averaged; ours: lane lines
+are one cell wide and ~1 % of the cells, so the per-cell cross-entropy barely rewards finding them),
+plus ``aux_weight`` x the FCN auxiliary head's loss when the network has one. AdamW with a cosine
+(or poly) schedule over the run's steps.
 
 Validation/test log ``loss``, overall accuracy ``acc``, per-class accuracy ``acc_<class>`` (the
 row-normalised confusion diagonal: per-class recall, as in Fig. 4-5) and ``miou`` over valid cells.
@@ -51,14 +52,19 @@ def scores(counts: np.ndarray) -> dict:
             "miou": float(np.nanmean(iou)) if np.isfinite(iou).any() else float("nan")}
 
 
-def masked_dice_loss(logits: torch.Tensor, y: torch.Tensor, classes: list[int], eps: float = 1.0) -> torch.Tensor:
-    """1 - soft Dice of ``classes`` over the cells with data, pooled over the batch, averaged over the classes."""
+def masked_dice_loss(logits: torch.Tensor, y: torch.Tensor, classes: list[int], eps: float = 1.0,
+                     weights: torch.Tensor | None = None) -> torch.Tensor:
+    """1 - soft Dice of ``classes`` over the cells with data, pooled over the batch; the mean over the
+    classes of ``weights`` x each class's term (``weights`` None: all 1, a plain mean)."""
     keep = (y != IGNORE_INDEX).unsqueeze(1).to(logits.dtype)
     prob = torch.softmax(logits, dim=1)[:, classes] * keep
     hot = F.one_hot(torch.where(y == IGNORE_INDEX, 0, y), logits.shape[1]).permute(0, 3, 1, 2)[:, classes]
     hot = hot.to(logits.dtype) * keep
     inter, total = (prob * hot).sum((0, 2, 3)), (prob + hot).sum((0, 2, 3))
-    return (1 - (2 * inter + eps) / (total + eps)).mean()
+    per_class = 1 - (2 * inter + eps) / (total + eps)
+    if weights is not None:
+        per_class = per_class * weights.to(per_class.dtype)
+    return per_class.mean()
 
 
 def masked_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
@@ -73,7 +79,7 @@ class BevSegmentationModule(L.LightningModule):
                  weight_decay: float = 1e-4, schedule: str = "cosine", warmup_frac: float = 0.05,
                  epochs: int | None = None, class_weights: str | list | None = None,
                  class_weight_power: float = 0.5, aux_weight: float = 0.4, dice_weight: float = 0.0,
-                 dice_classes: list | None = None,
+                 dice_classes: list | None = None, dice_class_weights: list | None = None,
                  example_shape: tuple[int, int] = (128, 128), torch_threads: int | None = None):
         super().__init__()
         net, class_weights, example_shape = plain(net), plain(class_weights), plain(example_shape)
@@ -81,6 +87,11 @@ class BevSegmentationModule(L.LightningModule):
         unknown = [c for c in dice_classes if c not in CLASSES]
         if unknown:
             raise ValueError(f"model.dice_classes: {unknown} not in {list(CLASSES)}")
+        dice_class_weights = plain(dice_class_weights)
+        if dice_class_weights is not None and (not isinstance(dice_class_weights, (list, tuple))
+                                               or len(dice_class_weights) != len(dice_classes)):
+            raise ValueError(f"model.dice_class_weights: {dice_class_weights!r}, expected null or a list of "
+                             f"{len(dice_classes)} numbers aligned with model.dice_classes")
         if schedule not in ("cosine", "poly", "constant"):
             raise ValueError(f"model.schedule: {schedule!r}, expected 'cosine', 'poly' or 'constant'")
         if isinstance(class_weights, str) and class_weights != "auto":
@@ -89,6 +100,7 @@ class BevSegmentationModule(L.LightningModule):
             raise ValueError(f"model.class_weights: {len(class_weights)} values, expected {len(CLASSES)}")
         self.save_hyperparameters()
         self._dice_idx = [CLASSES.index(c) for c in dice_classes]
+        self._dice_w = None if dice_class_weights is None else torch.tensor([float(w) for w in dice_class_weights])
         self.net = BevDeepLab(in_channels=len(CHANNELS), num_classes=len(CLASSES), **(net or {}))
         self.register_buffer("norm_mean", torch.zeros(len(CHANNELS)))
         self.register_buffer("norm_std", torch.ones(len(CHANNELS)))
@@ -134,7 +146,8 @@ class BevSegmentationModule(L.LightningModule):
         logits, aux = self.net(x, with_aux=True)
         loss = masked_cross_entropy(logits, y, self.class_weight)
         if self.hparams.dice_weight:
-            loss = loss + self.hparams.dice_weight * masked_dice_loss(logits, y, self._dice_idx)
+            loss = loss + self.hparams.dice_weight * masked_dice_loss(logits, y, self._dice_idx,
+                                                                       weights=self._dice_w)
         if aux is not None and self.hparams.aux_weight:
             loss = loss + self.hparams.aux_weight * masked_cross_entropy(aux, y, self.class_weight)
         return loss, logits

@@ -39,3 +39,14 @@ def write_dataset(root, shape=(32, 32), frames=(("t0", "train", 4), ("v0", "val"
                 w.append(name, *synthetic_frame(rng, shape), 0.1 * i, float(i), 0.0, 0.0)
             w.end_map(name)
     return root
+
+
+def normalised_batch(n: int = 2, seed: int = 0):
+    """(x, y) torch tensors of ``n`` synthetic frames, x normalised as the runtime does."""
+    import torch
+
+    from src.runtime.bev_segmenter import normalise
+    rng = np.random.default_rng(seed)
+    frames = [synthetic_frame(rng) for _ in range(n)]
+    x = torch.from_numpy(normalise(np.stack([f[0] for f in frames]), np.full(6, 0.4), np.full(6, 0.3)))
+    return x, torch.from_numpy(np.stack([f[1] for f in frames]).astype(np.int64))

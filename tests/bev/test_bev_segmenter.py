@@ -21,7 +21,7 @@ from src.models.bev_segmentation_module import (BevSegmentationModule, confusion
 from src.models.onnx_export import export_onnx
 from src.runtime.bev_segmenter import BevSegmenter, normalise, window_starts
 from src.runtime.onnx_model import ModelMetadataError
-from tests.bev.synthetic_bev import synthetic_frame, write_dataset
+from tests.bev.synthetic_bev import normalised_batch, synthetic_frame, write_dataset
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY_NET = {"backbone": "resnet18", "head_channels": 8, "output_stride": 16, "atrous_rates": [2, 4, 6]}
@@ -129,10 +129,7 @@ def test_dice_loss_known_answer_and_mask():
 
 def test_dice_term_enters_the_training_loss():
     torch.manual_seed(0)
-    rng = np.random.default_rng(0)
-    frames = [synthetic_frame(rng) for _ in range(2)]
-    x = torch.from_numpy(normalise(np.stack([f[0] for f in frames]), np.full(6, 0.4), np.full(6, 0.3)))
-    y = torch.from_numpy(np.stack([f[1] for f in frames]).astype(np.int64))
+    x, y = normalised_batch()
     plain_ce = BevSegmentationModule(net=TINY_NET).eval()
     with_dice = BevSegmentationModule(net=TINY_NET, dice_weight=0.5).eval()
     with_dice.load_state_dict(plain_ce.state_dict())
@@ -214,10 +211,7 @@ def test_output_shape_and_backbones(kw):
 
 def test_one_training_step_reduces_the_loss():
     torch.manual_seed(0)
-    rng = np.random.default_rng(0)
-    frames = [synthetic_frame(rng) for _ in range(4)]
-    x = torch.from_numpy(normalise(np.stack([f[0] for f in frames]), np.full(6, 0.4), np.full(6, 0.3)))
-    y = torch.from_numpy(np.stack([f[1] for f in frames]).astype(np.int64))
+    x, y = normalised_batch(4)
     module = BevSegmentationModule(net=TINY_NET, lr=1e-3, schedule="constant")
     opt = module.configure_optimizers()
     module.train()

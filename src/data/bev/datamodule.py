@@ -12,7 +12,9 @@ the frame had no data (label 255 or every sensor channel NaN): the loss mask. Th
 (``stats``: channel mean, std and train class frequencies) are computed once in ``setup``
 from up to ``stats_frames`` train frames; the LightningModule copies them into its checkpoint
 and ONNX metadata. Crops are drawn from per-(seed, epoch, index) generators by the sampler in
-the main process, so runs are deterministic by ``seed`` whatever ``num_workers``.
+the main process, so runs are deterministic by ``seed`` whatever ``num_workers``; ``oversample``
+({class: factor}) draws the train frames that contain a class factor x as often (ours: intersections
+exist only in one train map).
 ``prepare_data`` writes the BEV world (``python simulate.py world=bev``) when ``root`` has no
 manifest and ``generate_if_missing``.
 """
@@ -55,6 +57,24 @@ def channel_stats(maps: list[BevMap], n_classes: int, max_frames: int = 64) -> d
     std = np.sqrt(np.maximum(s2 / np.maximum(n, 1) - mean**2, 0))
     std = np.where(std > 1e-6, std, 1.0)
     return {"mean": mean.tolist(), "std": std.tolist(), "class_frequency": (counts / max(counts.sum(), 1)).tolist()}
+
+
+def frame_weights(index: list[tuple[BevMap, int]], classes: list[str], oversample: dict | None) -> np.ndarray | None:
+    """Per-frame sampling weights: the product of ``oversample[c]`` over the classes c the frame's labels
+    contain (None when ``oversample`` is empty: uniform shuffles)."""
+    if not oversample:
+        return None
+    unknown = [c for c in oversample if c not in classes]
+    if unknown:
+        raise ValueError(f"data.oversample: {unknown} not in the dataset's classes {classes}")
+    ids = {classes.index(c): float(f) for c, f in oversample.items()}
+    w = np.ones(len(index))
+    for k, (m, i) in enumerate(index):
+        present = np.unique(np.asarray(m.labels[i]))
+        for c, f in ids.items():
+            if c in present:
+                w[k] *= f
+    return w
 
 
 def target(labels: np.ndarray, bev: np.ndarray, n_classes: int) -> np.ndarray:
@@ -117,10 +137,19 @@ class BevCrops(BevFrames):
 
 
 class SeededSampler(Sampler):
-    """Shuffled (index, seed) pairs, ``per_epoch`` of them; a new deterministic draw every epoch."""
+    """Shuffled (index, seed) pairs, ``per_epoch`` of them; a new deterministic draw every epoch.
 
-    def __init__(self, n: int, per_epoch: int, seed: int):
+    With ``weights`` (one per index) each epoch's indices are drawn in proportion to them, without
+    replacement while ``per_epoch`` <= n (with replacement beyond)."""
+
+    def __init__(self, n: int, per_epoch: int, seed: int, weights: np.ndarray | None = None):
         self.n, self.per_epoch, self.seed, self.epoch = n, per_epoch, seed, 0
+        self.p = None
+        if weights is not None:
+            w = np.asarray(weights, dtype=np.float64)
+            if w.shape != (n,) or (w < 0).any() or w.sum() <= 0:
+                raise ValueError(f"SeededSampler: weights must be {n} non-negative numbers, not all 0")
+            self.p = w / w.sum()
 
     def __len__(self) -> int:
         return self.per_epoch
@@ -128,6 +157,11 @@ class SeededSampler(Sampler):
     def __iter__(self):
         rng = np.random.default_rng([self.seed, self.epoch])
         self.epoch += 1
+        if self.p is not None:
+            replace = self.per_epoch > int((self.p > 0).sum())
+            order = rng.choice(self.n, size=self.per_epoch, replace=replace, p=self.p)
+            seeds = rng.integers(0, 2**62, size=self.per_epoch)
+            return iter(zip(order.tolist(), seeds.tolist()))
         order = np.concatenate([rng.permutation(self.n) for _ in range(-(-self.per_epoch // self.n))])[:self.per_epoch]
         seeds = rng.integers(0, 2**62, size=self.per_epoch)
         return iter(zip(order.tolist(), seeds.tolist()))
@@ -144,9 +178,15 @@ class BevDataModule(L.LightningDataModule):
     def __init__(self, root: str = "data/bev_synth", generate_if_missing: bool = True, crop: int | None = 128,
                  batch_size: int = 8, crops_per_epoch: int = 256, val_batch_size: int = 2, limit_val: int | None = 16,
                  limit_test: int | None = None, rotate: bool = True, flip: bool = True, min_valid: float = 0.25,
-                 stats_frames: int = 64, num_workers: int = 0, seed: int = 0, world_overrides: list | None = None):
+                 stats_frames: int = 64, num_workers: int = 0, seed: int = 0, world_overrides: list | None = None,
+                 oversample: dict | None = None):
         super().__init__()
         from src.data.lidar.datamodule import plain
+
+        oversample = plain(oversample)
+        if oversample is not None and (not isinstance(oversample, dict) or any(
+                not isinstance(v, (int, float)) or v <= 0 for v in oversample.values())):
+            raise ValueError(f"data.oversample: {oversample!r}, expected null or a mapping class name -> factor > 0")
 
         world_overrides = plain(world_overrides)
         self.save_hyperparameters()
@@ -176,9 +216,11 @@ class BevDataModule(L.LightningDataModule):
         self.val_set = BevFrames(val or held, self.stats, n_classes, h.limit_val)
         self.test_set = BevFrames(held or val, self.stats, n_classes, h.limit_test)
         self.heldout_map = (held or val)[0].name if (held or val) else None
+        self.train_weights = frame_weights(self.train_set.index, list(self.dataset.classes), h.oversample)
 
     def train_dataloader(self):
-        sampler = SeededSampler(len(self.train_set), self.hparams.crops_per_epoch, self.hparams.seed)
+        sampler = SeededSampler(len(self.train_set), self.hparams.crops_per_epoch, self.hparams.seed,
+                                self.train_weights)
         return DataLoader(self.train_set, batch_size=self.hparams.batch_size, sampler=sampler, collate_fn=_collate,
                           num_workers=self.hparams.num_workers, drop_last=True)
 
