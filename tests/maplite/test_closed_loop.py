@@ -168,3 +168,29 @@ def test_random_destinations_are_intersections_and_a_car_that_cannot_go_on_ends_
                 seed=1, min_km=5.0, goal_sampler=lambda r, pose: np.array([850.0, 0.0]), max_time=600.0)
     assert log.aborted.startswith("stuck at") and log.goals_failed == 4 and log.goals_reached == 0
     assert log.t[-1] < 60.0 and not log.faults
+
+
+def test_intervention_puts_the_car_back_on_its_route(scenario):
+    route = scenario.graph.plan(np.array([20.0, 0.0]), 0.0, np.array([150.0, 150.0]))   # east, then north at x=150
+    true = scenario.true_route(route.points, 1.0)
+    k = len(true) // 4                                              # on the first, eastbound road
+    off = true[k] + np.array([0.0, 4.0])
+    pose = scenario.route_pose(off, route.points)
+    assert np.min(np.linalg.norm(true - pose[:2], axis=1)) < 1e-9   # a point of the true route ...
+    assert np.linalg.norm(pose[:2] - off) <= 4.0 + 1e-9             # ... the nearest one
+    step = true[k + 1] - true[k - 1]
+    assert abs(np.angle(np.exp(1j * (pose[2] - np.arctan2(step[1], step[0]))))) < 0.2   # facing along it
+    assert scenario.route_pose(off + np.array([0.0, 60.0]), route.points) is None     # too far from the route
+
+
+def test_random_destinations_skip_junctions_beyond_a_bridge():
+    from src.sim.maplite.closed_loop import RandomGoalSampler
+    # a 200 m block (0-1-2-3) with a spur from corner 1 out to a T junction (4: 5, 6) beyond a bridge
+    nodes = {0: (0, 0), 1: (200, 0), 2: (200, 200), 3: (0, 200), 4: (400, 0), 5: (400, 50), 6: (400, -50),
+             7: (100, 0), 8: (100, 200)}
+    edges = [(0, 7), (7, 1), (1, 2), (2, 8), (8, 3), (3, 0), (7, 8), (1, 4), (4, 5), (4, 6)]
+    sc = Scenario(make_map(nodes, edges), WorldParams(max_displacement=2.0), seed=0)
+    sampler = RandomGoalSampler(sc, min_distance=0.0)
+    rng = np.random.default_rng(0)
+    goals = {tuple(sampler(rng, np.array([0.0, 0.0, 0.0]))) for _ in range(60)}
+    assert goals == {(100.0, 0.0), (100.0, 200.0), (200.0, 0.0)}   # never the T junction 4 beyond bridge 1-4

@@ -76,6 +76,20 @@ class Scenario:
             h += np.pi
         return np.array([*self.roads.points[i], angle_diff(h, 0.0)])
 
+    def route_pose(self, point_true, route_points_sd: np.ndarray, max_distance: float = 20.0) -> np.ndarray | None:
+        """The nearest point of a route (map-frame points) on the true roads, facing along the route;
+        None when the route passes farther than ``max_distance`` from ``point_true``."""
+        true = self.true_route(route_points_sd, 1.0)
+        if len(true) < 2:
+            return None
+        d = np.linalg.norm(true - np.asarray(point_true)[:2], axis=1)
+        i = int(np.argmin(d))
+        if d[i] > max_distance:
+            return None
+        a, b = (i, i + 1) if i + 1 < len(true) else (i - 1, i)
+        step = true[b] - true[a]
+        return np.array([*true[i], float(np.arctan2(step[1], step[0]))])
+
     def map_rmse(self, true_pose, est_pose) -> float:
         """RMSE (3.4.3) of the SD map as placed by the estimate, against the true roads in range."""
         idx = self.rmse_tree.query_ball_point(true_pose[:2], 30.0)
@@ -289,7 +303,11 @@ def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | Non
         if d[0] > hw[0] and t - last_intervention > sim.intervention_cooldown:
             last_intervention = t
             log.interventions.append((t, float(xy[0]), float(xy[1])))
-            new = scenario.road_pose(xy, veh.theta)
+            # as a safety driver does: back onto the road the car was meant to take (its route), or,
+            # without one nearby, onto the nearest road (which may be a side road or a dead end)
+            route = stack.replanner.route if stack is not None else None
+            new = scenario.route_pose(xy, route.points) if route is not None and len(route.points) > 1 else None
+            new = scenario.road_pose(xy, veh.theta) if new is None else new
             moved = between(veh.pose, new)
             veh.set_pose(new, speed=min(veh.v, 3.0))
             if stack is not None:
@@ -325,17 +343,27 @@ def _true_to_sd(scenario: Scenario, xy) -> np.ndarray:
 
 
 class RandomGoalSampler:
-    """Random destination (3.4.4): an intersection node (degree >= 3) at least ``min_distance`` away in the map
-    frame. Intersections only: a car stopped at a terminal (a cul-de-sac or a road cut by the map
-    extract's edge) can only leave it by a U-turn, which neither the planner nor the car makes.
+    """Random destination (3.4.4): an intersection node (degree >= 3) at least ``min_distance`` away
+    in the map frame, inside the road network's largest bridge-free (2-edge-connected) part. Why:
+    a car stopped at a terminal, or anywhere beyond a bridge edge (a cul-de-sac, even one ending in
+    a small loop or junction), can only leave by a U-turn, which neither the planner nor the car
+    makes; routes between nodes of that part never cross a bridge (out and back is never shorter).
     A class (not a closure) so that benchmark jobs can be sent to worker processes."""
 
     def __init__(self, scenario: Scenario, min_distance: float = 400.0):
-        degree = scenario.map.degree()
-        nodes = [v.xy for n, v in scenario.map.nodes.items() if degree[n] >= 3]
+        import networkx as nx
+        sd = scenario.map
+        pairs = [(min(e.u, e.v), max(e.u, e.v)) for e in sd.edges if e.u != e.v]
+        graph = nx.Graph(pairs)
+        parallel = {p for p in pairs if pairs.count(p) > 1} if len(set(pairs)) < len(pairs) else set()
+        bridges = [b for b in nx.bridges(graph) if (min(b), max(b)) not in parallel]
+        graph.remove_edges_from(bridges)
+        core = max(nx.connected_components(graph), key=len) if graph.number_of_nodes() else set()
+        degree = sd.degree()
+        nodes = [sd.nodes[n].xy for n in core if degree[n] >= 3]
         if not nodes:
-            raise ValueError(f"RandomGoalSampler: the SD map {scenario.map.source!r} has no intersection "
-                             f"(a node of degree >= 3) to use as a destination")
+            raise ValueError(f"RandomGoalSampler: the SD map {sd.source!r} has no intersection (a node of "
+                             f"degree >= 3) on a loop of roads to use as a destination")
         self.nodes = np.array(nodes)
         self.min_distance = min_distance
 
