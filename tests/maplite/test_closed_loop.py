@@ -194,3 +194,9 @@ def test_random_destinations_skip_junctions_beyond_a_bridge():
     rng = np.random.default_rng(0)
     goals = {tuple(sampler(rng, np.array([0.0, 0.0, 0.0]))) for _ in range(60)}
     assert goals == {(100.0, 0.0), (100.0, 200.0), (200.0, 0.0)}   # never the T junction 4 beyond bridge 1-4
+    assert sampler.pool == "intersections in the bridge-free core"
+    # a map with no loop of roads (a small extract): any intersection instead
+    tree = Scenario(make_map({0: (0, 0), 1: (100, 0), 2: (200, 0), 3: (100, 100)}, [(0, 1), (1, 2), (1, 3)]),
+                    WorldParams(max_displacement=2.0), seed=0)
+    fallback = RandomGoalSampler(tree, min_distance=0.0)
+    assert fallback.pool == "intersections" and tuple(fallback(rng, np.zeros(3))) == (100.0, 0.0)

@@ -360,11 +360,13 @@ class RandomGoalSampler:
         graph.remove_edges_from(bridges)
         core = max(nx.connected_components(graph), key=len) if graph.number_of_nodes() else set()
         degree = sd.degree()
-        nodes = [sd.nodes[n].xy for n in core if degree[n] >= 3]
-        if not nodes:
-            raise ValueError(f"RandomGoalSampler: the SD map {sd.source!r} has no intersection (a node of "
-                             f"degree >= 3) on a loop of roads to use as a destination")
-        self.nodes = np.array(nodes)
+        # a map without a loop of roads (a small extract) falls back to any intersection, then any node
+        pools = (("intersections in the bridge-free core", [n for n in core if degree[n] >= 3]),
+                 ("intersections", [n for n in sd.nodes if degree[n] >= 3]), ("nodes", list(sd.nodes)))
+        self.pool, ids = next(((name, ids) for name, ids in pools if ids), ("nodes", []))
+        if not ids:
+            raise ValueError(f"RandomGoalSampler: the SD map {sd.source!r} has no nodes to use as destinations")
+        self.nodes = np.array([sd.nodes[n].xy for n in ids])
         self.min_distance = min_distance
 
     def __call__(self, rng, pose_map) -> np.ndarray:
