@@ -24,7 +24,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 from omegaconf import DictConfig
 from rich.console import Console
 from rich.table import Table as RichTable
@@ -33,6 +32,7 @@ from src.data.bev.frames import CHANNELS, CLASSES, IGNORE_INDEX, read_bev_datase
 from src.models.bev_segmentation_module import BevSegmentationModule, scores
 from src.models.onnx_export import export_onnx
 from src.runtime.bev_segmenter import BevSegmenter, no_data
+from src.utils.torch_threads import torch_threads
 
 console = Console()
 ROOT = Path(__file__).resolve().parents[2]
@@ -167,18 +167,14 @@ def frame_figure(path: Path, bev: np.ndarray, label: np.ndarray, pred: np.ndarra
 
 
 def run_benchmark(cfg: DictConfig) -> dict:
-    threads = torch.get_num_threads()
-    try:
+    with torch_threads(cfg.benchmark.threads):
         return _run(cfg)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _run(cfg: DictConfig) -> dict:
     b = cfg.benchmark
     out_dir = Path(b.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(int(b.threads))
     ckpt = _checkpoint(cfg)
     dataset = read_bev_dataset(b.data_root)
     held = _heldout(dataset)

@@ -33,6 +33,7 @@ from src.data.lidar.metrics import Counts
 from src.models.onnx_export import export_onnx
 from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
 from src.runtime.road_segmenter import RoadSegmenter
+from src.utils.torch_threads import torch_threads
 
 console = Console()
 ROOT = Path(__file__).resolve().parents[2]
@@ -159,11 +160,8 @@ def _markdown(results: dict) -> str:
 
 
 def run_benchmark(cfg: DictConfig) -> dict:
-    threads = torch.get_num_threads()
-    try:
+    with torch_threads(cfg.benchmark.threads):
         return _run(cfg)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _run(cfg: DictConfig) -> dict:
@@ -172,7 +170,6 @@ def _run(cfg: DictConfig) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     work = Path(b.runs_dir) / "road_benchmark"
     (work / "finetuned").mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(int(b.threads))
     if not (Path(b.data_root) / "split.csv").is_file():
         from src.sim.lidar.dataset import generate_dataset
 
