@@ -7,6 +7,9 @@
    callbacks and the Trainer from their config groups, fit (resuming from ``ckpt_path``), and
    optionally test. A model config without ``_target_`` has no network yet: the task stops
    after the data step and says so.
+3. Estimator fits (no Lightning, no data step): a model config holding ``fit`` (with a
+   ``_target_``) is fitted by calling it, e.g. ``model=maplite_prior`` (the MapLite prior,
+   src/estimators/hdmap_prior.py); its summary is printed.
 
 Returns the value of ``monitor`` (for Hydra sweepers) or None.
 """
@@ -44,7 +47,23 @@ def fit(cfg: DictConfig) -> float | None:
     return value
 
 
+def fit_estimator(cfg: DictConfig) -> None:
+    """Call ``cfg.model.fit`` (an offline estimator fit) and print the summary it returns."""
+    summary = hydra.utils.instantiate(cfg.model.fit, _convert_="all")
+    name = cfg.model.get("name", "?")
+    for key, value in (summary or {}).items():
+        if isinstance(value, dict) and value and all(isinstance(v, dict) for v in value.values()):
+            for sub, inner in value.items():
+                for k, v in inner.items():
+                    console.print(f"[bold]train[/bold] {name}: {key}.{sub}.{k}: {v}", soft_wrap=True)
+        else:
+            console.print(f"[bold]train[/bold] {name}: {key} = {value}", soft_wrap=True)
+
+
 def run(cfg: DictConfig) -> float | None:
+    if "fit" in cfg.model and "_target_" in cfg.model.fit:
+        fit_estimator(cfg)
+        return None
     if cfg.get("data_only", False) or ("root" in cfg.data and "_target_" not in cfg.data):
         pack_grounded(cfg)
     if cfg.get("data_only", False):

@@ -1,0 +1,324 @@
+"""The MapLite Prior (thesis 4.3.3, "HD Map Initialization"): P(Theta) = N(mu, Sigma) from the SD map alone.
+
+Offline: fit the model to training HD maps paired with their SD maps (src.estimators.hdmap_fit),
+then, per parameter type, regress the measured values on a feature of the SD map:
+
+    type     feature (src.estimators.hdmap_model)                      grouped by
+    rb, lb   nominal lanes between the SD line and that boundary        -
+    line     nominal lateral coordinate of the line (lanes)             -
+    port_d   most lanes of the node's other edges (how wide the         degree D
+             crossing road is)
+    port_a   none                                                       degree D
+    port_r/l nominal lanes on that side of the SD line, looking out    -
+
+Mean: least squares mu(x) = a + b x (b = 0 when x takes one value). Variance "from the squared
+residuals" (thesis): ours, a regression of the squared residuals r^2 = v0 + v1 x^2 with
+v0, v1 >= 0 (non-negative least squares; v1 = 0 when x takes one value), floored at
+``VAR_FLOOR``, so that e.g. a boundary four lanes out may be less certain than one lane out.
+Degree groups with fewer than ``MIN_GROUP`` distinct training intersections (a map fitted with
+several SD seeds counts its nodes once) use the pooled (all-degree) fit. The mean line is refitted
+once without gross outliers (``TRIM_SIGMA``, ours); the variance keeps every residual.
+
+Online: ``prior.model_for(sd)`` builds the HD map model of any SD map with these means and
+variances and a list of warnings: an SD edge with no lane count gets the prior's default count
+(the training maps' most common one, for one-way or two-way edges), a degree never seen in
+training takes the nearest seen degree's values.
+
+File: JSON (``save`` / ``load``), ``format`` "maplite_prior", ``version`` 1, the knot distance,
+the default lane counts, per type the feature, grouping and per group {mean: [a, b],
+var: [v0, v1], n}, and the fit's provenance (maps, perturbation, seeds, fit IoU per map).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import nnls
+
+from src.data.maps.sd_map import SDMap
+from src.estimators.hdmap_model import TYPES, HDMapModel, lane_count_known
+
+FORMAT, VERSION = "maplite_prior", 1
+VAR_FLOOR = 1e-4            # ours: m^2 / rad^2; keeps every Gaussian proper
+MIN_GROUP = 3               # ours: distinct training intersections a degree group needs for its own fit
+TRIM_SIGMA = 3.0            # ours: residuals beyond this many robust sigmas do not move the mean
+FEATURES = {"rb": "lanes_right", "lb": "lanes_left", "line": "line_coordinate", "port_d": "cross_lanes",
+            "port_a": "none", "port_r": "lanes_right", "port_l": "lanes_left"}
+BY_DEGREE = {"port_d", "port_a"}
+
+
+class PriorFormatError(ValueError):
+    """A prior file that cannot be used: names the file, the field and the expected form."""
+
+
+@dataclass
+class Regression:
+    mean: tuple[float, float]     # a, b: mu(x) = a + b x
+    var: tuple[float, float]      # v0, v1: sigma^2(x) = max(v0 + v1 x^2, VAR_FLOOR)
+    n: int
+    pooled: bool = False          # the group had too few samples: these are the all-degree values
+
+    def predict(self, x) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, float)
+        return self.mean[0] + self.mean[1] * x, np.maximum(self.var[0] + self.var[1] * x ** 2, VAR_FLOOR)
+
+    def to_json(self) -> dict:
+        return {"mean": list(self.mean), "var": list(self.var), "n": self.n, "pooled": self.pooled}
+
+
+def _line_fit(x, y, varied: bool) -> tuple[float, float]:
+    if varied:
+        a, b = np.linalg.lstsq(np.stack([np.ones_like(x), x], axis=1), y, rcond=None)[0]
+        return float(a), float(b)
+    return float(y.mean()), 0.0
+
+
+def regress(x, y, trim: float | None = TRIM_SIGMA) -> Regression:
+    """Mean a + b x by least squares, variance v0 + v1 x^2 from the squared residuals (module doc).
+
+    ``trim``: the mean line is refitted once without the samples whose residual exceeds
+    ``trim`` robust standard deviations (1.4826 MAD), so a few gross fit failures do not move
+    it; the variance uses every sample's residual (None: plain least squares)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.shape != y.shape or x.ndim != 1 or len(x) == 0:
+        raise ValueError(f"regress: x {x.shape}, y {y.shape}; expected two equal-length non-empty 1-D arrays")
+    varied = np.ptp(x) > 1e-9
+    a, b = _line_fit(x, y, varied)
+    if trim is not None and len(x) >= 4:
+        r = y - a - b * x
+        scale = 1.4826 * np.median(np.abs(r - np.median(r)))
+        keep = np.abs(r) <= trim * scale if scale > 0 else np.ones(len(x), bool)
+        if keep.sum() >= 2 and not keep.all():
+            a, b = _line_fit(x[keep], y[keep], np.ptp(x[keep]) > 1e-9)
+    r2 = (y - a - b * x) ** 2
+    if varied:
+        (v0, v1), _ = nnls(np.stack([np.ones_like(x), x ** 2], axis=1), r2)
+    else:
+        v0, v1 = float(r2.mean()), 0.0
+    return Regression((a, b), (float(max(v0, VAR_FLOOR)), float(v1)), len(x))
+
+
+@dataclass
+class TypePrior:
+    feature: str
+    by_degree: bool
+    groups: dict[str, Regression]    # "all", or str(degree) plus "all" (pooled)
+
+    def regression(self, degree: int) -> tuple[Regression, int | None]:
+        """The group for ``degree`` and, when the degree was never seen, the degree used instead."""
+        if not self.by_degree:
+            return self.groups["all"], None
+        if str(degree) in self.groups:
+            return self.groups[str(degree)], None
+        seen = sorted(int(k) for k in self.groups if k != "all")
+        if not seen:
+            return self.groups["all"], None
+        near = min(seen, key=lambda d: (abs(d - degree), d))
+        return self.groups[str(near)], near
+
+
+@dataclass
+class MapLitePrior:
+    knot_dist: float
+    types: dict[str, TypePrior]
+    default_lanes: dict[str, tuple[int, int]]   # "oneway" / "twoway" -> (forward, backward)
+    provenance: dict = field(default_factory=dict)
+
+    # ---- building the prior model of an SD map --------------------------------------------
+    def model_for(self, sd: SDMap) -> tuple[HDMapModel, list[str]]:
+        """The MapLite Prior of ``sd``: its HD map model with prior means and variances, and warnings."""
+        warnings: list[str] = []
+        counts = {}
+        for e in sd.edges:
+            if not lane_count_known(e.lanes_forward, e.lanes_backward):
+                key = "oneway" if e.oneway else "twoway"
+                counts[e.id] = tuple(self.default_lanes[key])
+                warnings.append(f"SD edge {e.id}: no lane count (lanes_forward={e.lanes_forward}, "
+                                f"lanes_backward={e.lanes_backward}); using the prior's {key} default "
+                                f"{counts[e.id][0]}+{counts[e.id][1]} lanes")
+        model = HDMapModel(sd, self.knot_dist, counts)
+        mean, var = np.zeros(model.n_params), np.ones(model.n_params)
+        for name in TYPES:
+            idx = model.groups[name]
+            if not idx.size:
+                continue
+            tp = self.types[name]
+            for D in np.unique(model.p_degree[idx]):
+                sel = idx[model.p_degree[idx] == D]
+                reg, near = tp.regression(int(D))
+                if near is not None:
+                    nodes = sorted({model.ports[p].node for p in model.p_port[sel]})
+                    warnings.append(f"{name}: intersection degree {D} (SD nodes {nodes}) never seen in training; "
+                                    f"using degree {near}")
+                mean[sel], var[sel] = reg.predict(model.feature[sel])
+        return model.copy_values(mean, var), warnings
+
+    # ---- file ------------------------------------------------------------------------------
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "version": VERSION, "knot_dist": self.knot_dist,
+                "default_lanes": {k: list(v) for k, v in self.default_lanes.items()},
+                "types": {k: {"feature": t.feature, "by_degree": t.by_degree,
+                              "groups": {g: r.to_json() for g, r in t.groups.items()}} for k, t in self.types.items()},
+                "provenance": self.provenance}
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(json.dumps(self.to_json(), indent=1))
+        tmp.replace(path)   # atomic: a reader never sees half a prior
+        return path
+
+    @classmethod
+    def load(cls, path) -> MapLitePrior:
+        path = Path(path)
+        if not path.is_file():
+            raise PriorFormatError(f"{path}: no such file (expected a MapLite prior JSON; "
+                                   "`python train.py model=maplite_prior` writes one)")
+        try:
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise PriorFormatError(f"{path}: not JSON ({err}); expected a MapLite prior JSON") from None
+        return cls.from_json(data, str(path))
+
+    @classmethod
+    def from_json(cls, data, where: str = "prior") -> MapLitePrior:
+        def bad(fld, got, want):
+            return PriorFormatError(f"{where}: field '{fld}' is {got!r}; expected {want}")
+
+        if not isinstance(data, dict):
+            raise bad("<root>", type(data).__name__, "a JSON object")
+        if data.get("format") != FORMAT:
+            raise bad("format", data.get("format"), repr(FORMAT))
+        if data.get("version") != VERSION:
+            raise bad("version", data.get("version"), VERSION)
+        kd = data.get("knot_dist")
+        if not isinstance(kd, (int, float)) or not kd > 0:
+            raise bad("knot_dist", kd, "a positive number of metres")
+        dl = data.get("default_lanes")
+        if not isinstance(dl, dict):
+            raise bad("default_lanes", dl, "an object {oneway: [f, 0], twoway: [f, b]}")
+        default_lanes = {}
+        for k in ("oneway", "twoway"):
+            v = dl.get(k)
+            if not (isinstance(v, list) and len(v) == 2 and all(isinstance(i, int) for i in v)
+                    and lane_count_known(*v)):
+                raise bad(f"default_lanes.{k}", v, "[lanes_forward >= 1, lanes_backward >= 0]")
+            default_lanes[k] = (v[0], v[1])
+        types_in = data.get("types")
+        if not isinstance(types_in, dict):
+            raise bad("types", types_in, f"an object with the types {list(TYPES)}")
+        types = {}
+        for name in TYPES:
+            t = types_in.get(name)
+            if not isinstance(t, dict):
+                raise bad(f"types.{name}", t, "an object {feature, by_degree, groups}")
+            groups_in = t.get("groups")
+            if not isinstance(groups_in, dict) or "all" not in groups_in:
+                raise bad(f"types.{name}.groups", groups_in, "an object holding at least the group 'all'")
+            groups = {}
+            for g, r in groups_in.items():
+                fld = f"types.{name}.groups.{g}"
+                if g != "all" and not g.isdigit():
+                    raise bad(fld, g, "'all' or an intersection degree")
+                if not isinstance(r, dict):
+                    raise bad(fld, r, "an object {mean: [a, b], var: [v0, v1], n}")
+                for key in ("mean", "var"):
+                    v = r.get(key)
+                    if not (isinstance(v, list) and len(v) == 2
+                            and all(isinstance(c, (int, float)) and np.isfinite(c) for c in v)):
+                        raise bad(f"{fld}.{key}", v, "a list of 2 finite numbers")
+                if r["var"][0] < 0 or r["var"][1] < 0:
+                    raise bad(f"{fld}.var", r["var"], "non-negative [v0, v1]")
+                groups[g] = Regression(tuple(map(float, r["mean"])), tuple(map(float, r["var"])),
+                                       int(r.get("n", 0)), bool(r.get("pooled", False)))
+            types[name] = TypePrior(str(t.get("feature", FEATURES[name])), bool(t.get("by_degree", False)), groups)
+        return cls(float(kd), types, default_lanes, dict(data.get("provenance", {})))
+
+    def summary(self) -> dict[str, dict[str, str]]:
+        """Per type and group: 'mu = a + b x, sigma^2 = v0 + v1 x^2 (n samples)' with x the type's feature."""
+        out = {}
+        for name, t in self.types.items():
+            out[name] = {g: (f"mu = {r.mean[0]:.3f} + {r.mean[1]:.3f} x, sigma^2 = {r.var[0]:.3f} + {r.var[1]:.3f} x^2"
+                             f" (x = {t.feature}, n = {r.n}{', pooled' if r.pooled else ''})")
+                         for g, r in t.groups.items()}
+        return out
+
+
+def fit_prior(fits, provenance: dict | None = None) -> MapLitePrior:
+    """Regress the MapLite prior from ``hdmap_fit.FitResult``s of the training maps (measured values only)."""
+    fits = list(fits)
+    if not fits:
+        raise ValueError("fit_prior: no fitted maps; expected at least one FitResult of a training map")
+    kd = {f.model.knot_dist for f in fits}
+    if len(kd) != 1:
+        raise ValueError(f"fit_prior: fits use knot_dist {sorted(kd)}; expected one value")
+    types = {}
+    for t, name in enumerate(TYPES):
+        xs, ys, ds, nodes = [], [], [], []
+        for f in fits:
+            m = f.model
+            sel = np.flatnonzero((m.ptype == t) & f.measured)
+            xs.append(m.feature[sel])
+            ys.append(m.mean[sel])
+            ds.append(m.p_degree[sel])
+            nodes += [(f.name, m.ports[p].node if p >= 0 else -1) for p in m.p_port[sel]]
+        x, y, d = np.concatenate(xs), np.concatenate(ys), np.concatenate(ds)
+        if not len(x):
+            raise ValueError(f"fit_prior: no measured {name} parameter in the training fits")
+        groups = {"all": regress(x, y)}
+        if name in BY_DEGREE:
+            for D in np.unique(d):
+                sel = np.flatnonzero(d == D)
+                n_nodes = len({nodes[i] for i in sel})
+                r = regress(x[sel], y[sel]) if n_nodes >= MIN_GROUP else None
+                groups[str(int(D))] = r or Regression(groups["all"].mean, groups["all"].var, len(sel), True)
+        types[name] = TypePrior(FEATURES[name], name in BY_DEGREE, groups)
+    lanes = Counter(c for f in fits for c in f.model.lane_counts.values())
+    oneway = [c for c, _ in lanes.most_common() if c[1] == 0]
+    twoway = [c for c, _ in lanes.most_common() if c[1] > 0]
+    default = {"oneway": oneway[0] if oneway else (1, 0), "twoway": twoway[0] if twoway else (1, 1)}
+    return MapLitePrior(kd.pop(), types, default, dict(provenance or {}))
+
+
+def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_dist: float = 5.0,
+                         perturb_m: float = 8.0, correlation_length_m: float = 50.0, seeds=(0,),
+                         report: dict[str, list[str]] | None = None, iou_resolution_m: float = 0.5) -> dict:
+    """Fit the prior on the ``train`` maps (each SD-derived with every seed), save it to ``out``;
+    fit (for information only, never regressed) the maps of ``report`` ({split: [map, ...]}) too.
+    Returns a summary for the caller to print."""
+    from src.data.maps.hd_loader import load_hd_map
+    from src.data.maps.hd_to_sd import derive_sd_map
+    from src.estimators.hdmap_fit import fit_hd_map
+
+    others = [m for names in (report or {}).values() for m in names if m not in train]
+    unknown = [m for m in list(train) + others if m not in maps]
+    if unknown:
+        raise ValueError(f"maps {unknown} are not in the maps table (known: {sorted(maps)})")
+    t0 = time.process_time()
+    ious: dict[str, list[float]] = {}
+    fits = []
+    for name in list(train) + others:
+        hd = load_hd_map(maps[name])
+        for seed in seeds:
+            sd = derive_sd_map(hd, perturb_m, correlation_length_m, seed=int(seed))
+            fit = fit_hd_map(hd, sd, knot_dist, iou_resolution_m, name=name)
+            ious.setdefault(name, []).append(round(fit.iou, 4))
+            if name in train:
+                fits.append(fit)
+    provenance = {"train_maps": {m: str(maps[m]) for m in train}, "perturb_m": perturb_m,
+                  "correlation_length_m": correlation_length_m, "seeds": [int(s) for s in seeds],
+                  "fit_iou": {m: ious[m] for m in train}, "iou_resolution_m": iou_resolution_m,
+                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    prior = fit_prior(fits, provenance)
+    path = prior.save(out)
+    by_split = {"train": {m: ious[m] for m in train}}
+    for split, names in (report or {}).items():
+        by_split[split] = {m: ious[m] for m in names}
+    return {"path": str(path), "bytes": path.stat().st_size, "fit_iou": by_split, "cpu_s": time.process_time() - t0,
+            "types": prior.summary(), "default_lanes": prior.default_lanes}

@@ -1,0 +1,58 @@
+"""The model, fit and prior on the BEV world's real HD maps (SPEC 8 "real fixtures"): every train map
+fits with a measured IoU floor; the prior regressed from them is sane on the val / heldout maps."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from src.data.maps.hd_loader import load_hd_map
+from src.data.maps.hd_to_sd import derive_sd_map
+from src.estimators.hdmap_fit import fit_hd_map, road_region_iou
+from src.estimators.hdmap_prior import MapLitePrior, fit_prior
+from src.estimators.hdmap_render import render
+from tests.hdmap.conftest import OTHER_MAPS, ROOT, TRAIN_MAPS, need
+
+# measured (perturb_m 8, seeds 0-3, 0.5 m cells): Karlsruhe 0.902-0.914, A9 0.996-0.998
+IOU_FLOOR = {"lanelet2_karlsruhe_mapping_example": 0.88, "DEU_A9-3_1_T-1": 0.98}
+
+
+@pytest.mark.parametrize("name", sorted(TRAIN_MAPS))
+def test_train_maps_fit_with_measured_iou(train_fits, name):
+    _, fit = train_fits[name]
+    assert fit.iou >= IOU_FLOOR[name], fit.stats
+    assert fit.stats["ports_measured"] == fit.stats["ports"]          # every port found its GT road end
+    assert fit.stats["knot_boundaries_measured"] > 0.5
+    assert np.all(np.isfinite(fit.theta))
+
+
+def test_prior_from_train_maps_is_sane_on_unseen_maps(train_fits):
+    # seeds 0-3 as in configs/model/maplite_prior.yaml: one SD realisation biases the intercepts
+    fits = [f for _, f in train_fits.values()]
+    for name, (hd, _) in train_fits.items():
+        fits += [fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=s), iou_resolution_m=0, name=name) for s in (1, 2, 3)]
+    prior = fit_prior(fits, {"train": sorted(train_fits)})
+    rb = prior.types["rb"].groups["all"]
+    assert -4.5 < rb.mean[1] < -2.8                                     # metres per lane (German lanes ~3-3.75 m)
+    assert rb.var[0] > 1.0                                              # the 8 m SD error shows in the variance
+    assert prior.types["line"].groups["all"].mean[1] == pytest.approx(-rb.mean[1], abs=0.6)
+    for name, path in OTHER_MAPS.items():
+        hd = load_hd_map(need(path))
+        model, warnings = prior.model_for(derive_sd_map(hd, 0.0))
+        assert all("degree" in w for w in warnings)                     # lane counts are all known
+        # on exact centrelines the prior alone already covers most of the road (measured 0.94 / 0.96)
+        assert road_region_iou(hd, render(model)) > 0.88, name
+
+
+def test_train_py_fits_and_saves_the_prior(tmp_path):
+    out = tmp_path / "prior.json"
+    cmd = [sys.executable, "train.py", "model=maplite_prior", "model.fit.seeds=[0]", f"model.fit.out={out}",
+           "model.fit.report={}", f"hydra.run.dir={tmp_path}/run", f"paths.log_dir={tmp_path}/logs"]
+    for p in TRAIN_MAPS.values():
+        need(p)
+    result = subprocess.run(cmd, check=False, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    prior = MapLitePrior.load(out)
+    assert sorted(prior.provenance["train_maps"]) == sorted(TRAIN_MAPS)
+    assert "fit_iou.train.lanelet2_karlsruhe_mapping_example" in result.stdout
