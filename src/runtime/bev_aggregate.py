@@ -23,15 +23,23 @@ Every statistic is exact per point (no pre-aggregation); how it is fast:
   count, so no separate count pass is needed when colour is present). They hold float32 counts,
   exact while the frame has fewer than 2**24 coloured points (float64 otherwise), so the medians
   need no conversion: per block of rows, cumulative counts are built bin by bin with vector adds,
-  the bin of the middle rank is the number of cumulative counts at or below it, and the value is
-  interpolated linearly inside that bin (``hist_median``; the same expression as the flat cumsum +
-  ``np.searchsorted`` it replaced, about 2x faster: 48 -> 25 ms a frame with the level choice).
+  the bin of the middle rank is the number of cumulative counts at or below it (counted as uint8,
+  not as a bool sum that casts every element to int64), and the value is interpolated linearly
+  inside that bin (``hist_median``; the same expression as the flat cumsum + ``np.searchsorted`` it
+  replaced, about 2x faster: 48 -> 25 ms a frame with the level choice; the uint8 count and flat
+  gathers then took the three channels from 16 to 12.5 ms).
   Error bound: the estimate and the lower middle value of the cell (the median for an odd count)
   lie in the same bin, so they differ by less than one bin width, 256 / colour_bins levels (8 for
   the default 32 bins); when the two middle values share a bin the same holds for ``np.median``.
 * ``BevAccumulator`` hands over its stored scans as tile ranges in region order (the ranges of all
   scans that cover the same grid rows one after another), so the histogram lines a range hits are
   still in cache for the next scan's range (colour scatter measured 1.3x faster than scan order).
+  It stores the points no camera saw apart from the seen ones and hands them over as pieces
+  without colour, so they are only counted (23% of the points read in the benchmark skip the three
+  histogram scatters; more with fewer cameras). With that, the uint8 count in ``hist_median`` and
+  ``np.copyto(where=)`` instead of boolean-mask assignment in ``combine_levels`` (4.0 -> 1.9 ms),
+  ``BevAccumulator.project`` took 0.88-0.90x the CPU time of before in interleaved runs, with
+  bit-identical frames.
 * Coarser levels are pooled from the finest (sums of counts and sums, min of minima, and the
   histograms of only those coarse cells that a finer level leaves without colour), never re-binned.
 
@@ -43,7 +51,18 @@ rarely share a 0.2 m cell and the approximation cannot pay for its error. One in
 for the three channels (packed keys): 1.5x slower; bin-major histograms: 1.3x slower (33 write
 streams); uint16 counts: 25% faster scatter, but proving no overflow needs a count pass and the
 medians a conversion, no net gain; ``cv2.calcHist``: 10x slower; exact medians by ``np.sort`` of
-(cell, value) keys: slower than the histogram scatter they would replace.
+(cell, value) keys: slower than the histogram scatter they would replace (int32 keys 15 ms, uint16
+10 ms a channel, against 8 ms scatter + 4 ms median). Second round, same data: the cell key and
+the three histogram keys from one ``cv2.transform`` of (row, col, colour bins) with 6 channels: 2.6x
+slower than the separate passes; run-length reduction of consecutive equal keys (68% of them) with
+``ufunc.reduceat`` before scattering height and intensity: 2.8x slower; two or four interleaved
+copies of the height / intensity grids against store-to-load chains: <= 10%, not worth it; 32-column
+histograms without the unseen column (128-byte rows): no gain; a ones array instead of the scalar 1
+as the scattered value: no gain; in ``hist_median`` a transposed copy then contiguous adds, or
+``np.cumsum`` along either axis: 1.3-6x slower than the strided bin-by-bin adds; ``cv2.boxFilter``
+row prefix sums + ``argmax``: 2x slower; all three channels per block in one set of calls: 1.1x
+slower; tile-internal sub-sorting of the stored points by 0.2 m cell (a global sort by cell would
+make the histogram scatter 1.4x faster): 1%; shorter (3.2 m) or longer (12.8 m) strips: slower.
 
 Level choice (documented per channel group): intensity and height come from the same lidar points,
 so they share one level per cell, the finest whose cell holds any point (``BevFrame.resolution``);
@@ -176,7 +195,7 @@ def accumulate(pieces: list[Piece], spec: BevGridSpec, bins: int = COLOUR_BINS) 
                 k = min(n - a, len(buf.keys) - filled)
                 dst = buf.rcz[filled:filled + k]
                 out = cv2.transform(pts[a:a + k], p.affine, dst=dst)
-                if out.ctypes.data != dst.ctypes.data:       # never seen; guards the in-place contract
+                if out is not dst:      # never seen (OpenCV returns the dst it filled); guards the in-place contract
                     dst[...] = out.reshape(dst.shape)
                 buf.segments.append((filled, inten[a:a + k]))
                 if colour:
@@ -237,21 +256,28 @@ def hist_median(hist: np.ndarray, bins: int = COLOUR_BINS):
     because every row total stays below 2**24 in float32 (``accumulate`` picks float64 otherwise).
     The estimate is the same float64 expression as interpolating in a flat cumulative histogram."""
     width = 256.0 / bins
-    n_rows = len(hist)
+    n_rows, nb = hist.shape
+    flat_hist = np.ascontiguousarray(hist).reshape(-1)
     out = np.empty(n_rows, np.float32)
     seen = np.empty(n_rows, np.int64)
-    cum_buf = np.empty((bins, min(_MEDIAN_BLOCK, n_rows)), hist.dtype)
+    block = min(_MEDIAN_BLOCK, n_rows)
+    cum_buf = np.empty((bins, block), hist.dtype)
+    le_buf = np.empty((bins, block), bool)
     for a in range(0, n_rows, _MEDIAN_BLOCK):
         cnt = hist[a:a + _MEDIAN_BLOCK, 1:]
-        rows = np.arange(len(cnt))
-        cum = cum_buf[:, :len(cnt)]
+        m = len(cnt)
+        rows = np.arange(m)
+        cum = cum_buf[:, :m]
         cum[0] = cnt[:, 0]
         for j in range(1, bins):
             np.add(cum[j - 1], cnt[:, j], out=cum[j])
         n = cum[-1].astype(np.int64)
-        b = (cum <= ((n - 1) // 2).astype(hist.dtype)).sum(axis=0)   # <= bins - 1 when n > 0
-        in_bin = cnt[rows, b].astype(np.float64)
-        below = cum[b, rows].astype(np.float64) - in_bin               # seen points in lower bins
+        le = np.less_equal(cum, ((n - 1) // 2).astype(hist.dtype), out=le_buf[:, :m])
+        # the count of True per column, summed as uint8 (bins <= 255): 15x faster than a bool sum,
+        # which casts every element to int64
+        b = le.view(np.uint8).sum(axis=0, dtype=np.uint8).astype(np.intp)   # <= bins - 1 when n > 0
+        in_bin = flat_hist[(a + rows) * nb + 1 + b].astype(np.float64)
+        below = cum_buf.reshape(-1)[b * block + rows].astype(np.float64) - in_bin   # seen points in lower bins
         target = (n - 1) / 2.0                                           # 0-based rank of the median
         with np.errstate(divide="ignore", invalid="ignore"):
             est = ((b + (target - below + 0.5) / in_bin) * width - 0.5).astype(np.float32)
@@ -297,11 +323,12 @@ def combine_levels(stats: LevelStats, spec: BevGridSpec, bins: int = COLOUR_BINS
         need_here = _pool(lidar_need, f, "sum") > 0 if f > 1 else lidar_need
         take = need_here & (count > 0)
         if take.any():
+            # np.copyto(where=) rather than boolean-mask assignment: the same values, no compaction
             fill = _upsample(take, f) & lidar_need
             mean = np.divide(isum, count, out=np.full(count.shape, np.nan), where=take)
-            out[0][fill] = _upsample(mean.astype(np.float32), f)[fill]
-            out[1][fill] = _upsample(zmin, f)[fill]
-            res[fill] = spec.resolutions[level]
+            np.copyto(out[0], _upsample(mean.astype(np.float32), f), where=fill)
+            np.copyto(out[1], _upsample(zmin, f), where=fill)
+            np.copyto(res, np.float32(spec.resolutions[level]), where=fill)
             lidar_need &= ~fill
         if colour_need.any():
             cneed = _pool(colour_need, f, "sum") > 0 if f > 1 else colour_need
@@ -309,13 +336,13 @@ def combine_levels(stats: LevelStats, spec: BevGridSpec, bins: int = COLOUR_BINS
             if ctake.any():
                 fill = _upsample(ctake, f) & colour_need
                 if f == 1:                     # the finest medians come with the aggregation
-                    out[2:][:, fill] = stats.colour_median[:, fill]
+                    np.copyto(out[2:], stats.colour_median, where=fill)
                 else:
                     cells = np.nonzero(ctake)
                     for c in range(3):
                         med = np.full(ctake.shape, np.nan, dtype=np.float32)
                         med[cells] = hist_median(_children_hist(hist[c], cells, f, wp), bins)[0]
-                        out[2 + c][fill] = _upsample(med, f)[fill]
-                cres[fill] = spec.resolutions[level]
+                        np.copyto(out[2 + c], _upsample(med, f), where=fill)
+                np.copyto(cres, np.float32(spec.resolutions[level]), where=fill)
                 colour_need &= ~fill
     return out, res, cres

@@ -14,6 +14,10 @@ resolutions, each cell taking the finest resolution that has data.
   lateral tiles one coarsest cell wide within a strip): ``project`` reads only the tiles that can
   reach the grid (far-behind or far-aside points of old scans are skipped without being touched),
   and consecutive points fall into the same few cells, which keeps the scatter passes in cache.
+  The points no camera saw are stored after the seen ones (each part in tile order) and go to the
+  grid as pieces without colour, so they skip the colour histograms. (A cell's float64 intensity
+  sum is then taken in another order, seen points first; that can change only its last bit, and the
+  benchmark frames are bit-identical to those of the single order.)
   The reachable tile ranges of all scans are found in one batch of small array operations, passed
   on as views (no copies), in region order (see ``bev_aggregate``). Issue 5 goal: 40 scans in
   <= 100 ms on one core; ``experiments/bench_bev_projection.py`` measures it.
@@ -120,15 +124,18 @@ def project_bev(clouds, rgb=None, spec: BevGridSpec | None = None, colour_bins: 
 
 @dataclass
 class _Stored:
-    points: np.ndarray        # (n, 3) float32 world frame minus the accumulator origin, sorted by `tile`
+    points: np.ndarray        # (n, 3) float32 world frame minus the accumulator origin: the n_seen points a
+                              # camera saw, sorted by `tile`, then the unseen ones, sorted by `tile`
     intensity: np.ndarray     # (n,) float64
-    colour_bins: np.ndarray | None   # (3, n) uint8
+    colour_bins: np.ndarray | None   # (3, n_seen) uint8 of the seen points (all >= 1); None without colour
     axis: np.ndarray          # (2,) unit heading of the scan in the world frame
-    tile: np.ndarray          # (n,) int64 sorted: strip * 2**32 + lateral tile + 2**31
+    tile: np.ndarray          # (n,) int64, sorted within each part: strip * 2**32 + lateral tile + 2**31
     z_range: tuple            # (min, max) world z of the points
+    n_seen: int = 0           # points [0, n_seen) carry colour; [n_seen, n) are counted for lidar only
 
 
 _LATERAL_OFFSET = 2 ** 31
+_UNSEEN_OFFSET = 2 ** 62     # added to the sort key of unseen points, so they follow the seen ones
 
 
 def _lateral_extent(along: np.ndarray, lat: np.ndarray, lo: np.ndarray, hi: np.ndarray):
@@ -203,11 +210,21 @@ class BevAccumulator:
         lateral = world[:, :2] @ np.array([-axis[1], axis[0]])
         tile = (np.floor(along / self.strip).astype(np.int64) << 32) + \
             (np.floor(lateral / self.tile_width).astype(np.int64) + _LATERAL_OFFSET)
-        order = np.argsort(tile, kind="stable")
-        cb = None if rgb is None else colour_to_bins(rgb[order], self.colour_bins)
+        # seen points first, each part in tile order: the unseen ones skip the colour histograms
+        # at every project (a quarter of the points in the benchmark; more with fewer cameras)
+        # (one sort: |strip| < 2**29, i.e. within 3.4e9 km of the origin, keeps |tile| < 2**61)
+        n_seen, cb = 0, None
+        if rgb is not None:
+            bins_all = colour_to_bins(rgb, self.colour_bins)     # bin 0 = unseen
+            unseen = bins_all[0] == 0
+            n_seen = len(pts) - int(np.count_nonzero(unseen))
+            order = np.argsort(tile + unseen.astype(np.int64) * _UNSEEN_OFFSET, kind="stable")
+            cb = bins_all[:, order[:n_seen]] if n_seen else None
+        else:
+            order = np.argsort(tile, kind="stable")
         z = world[:, 2]
         self.scans.append(_Stored(np.ascontiguousarray(world[order], dtype=np.float32), inten[order], cb, axis,
-                                  tile[order], (float(z.min()), float(z.max())) if len(z) else (0.0, 0.0)))
+                                  tile[order], (float(z.min()), float(z.max())) if len(z) else (0.0, 0.0), n_seen))
         return painted
 
     def _ranges(self, t_world_now: np.ndarray) -> list[list[tuple[int, int]]]:
@@ -215,7 +232,8 @@ class BevAccumulator:
         (grown by ``margin``) at the scan's lowest and highest z, mapped to the world and into the
         scan's (along, lateral) axes, span a convex polygon holding every point that can land in the
         grid; per strip of it, the lateral tiles it covers form one contiguous run of the sorted
-        points. Computed for all scans at once (one scan at a time cost ~6 ms a frame in numpy calls)."""
+        points in each of the seen and unseen parts (a range never spans both). Computed for all
+        scans at once (one scan at a time cost ~6 ms a frame in numpy calls)."""
         sp, m = self.spec, self.margin
         cx = np.array([sp.forward + m, sp.forward + m, -sp.back - m, -sp.back - m])
         cy = np.array([sp.left + m, -sp.right - m, sp.left + m, -sp.right - m])
@@ -242,16 +260,21 @@ class BevAccumulator:
         last = strips + np.floor(np.where(ok, lat_hi, 0) / self.tile_width).astype(np.int64) + _LATERAL_OFFSET
         out = []
         for k, s in enumerate(self.scans):
-            starts = np.searchsorted(s.tile, first[k][ok[k]], "left")
-            stops = np.searchsorted(s.tile, last[k][ok[k]], "right")
             ranges: list[tuple[int, int]] = []
-            for a, b in zip(starts.tolist(), stops.tolist()):
-                if b <= a:
+            for lo, hi in ((0, s.n_seen), (s.n_seen, len(s.tile))):
+                if hi <= lo:
                     continue
-                if ranges and ranges[-1][1] == a:
-                    ranges[-1] = (ranges[-1][0], b)
-                else:
-                    ranges.append((a, b))
+                part = s.tile[lo:hi]
+                starts = (np.searchsorted(part, first[k][ok[k]], "left") + lo).tolist()
+                stops = (np.searchsorted(part, last[k][ok[k]], "right") + lo).tolist()
+                merge_from = len(ranges)          # ranges of the other part are never merged with these
+                for a, b in zip(starts, stops):
+                    if b <= a:
+                        continue
+                    if len(ranges) > merge_from and ranges[-1][1] == a:
+                        ranges[-1] = (ranges[-1][0], b)
+                    else:
+                        ranges.append((a, b))
             out.append(ranges)
         return out
 
@@ -268,7 +291,7 @@ class BevAccumulator:
             # views, not copies: the aggregation transforms each range straight into its chunk buffers
             for a, b in ranges:
                 pieces.append(Piece(s.points[a:b], affine, s.intensity[a:b],
-                                    None if s.colour_bins is None else s.colour_bins[:, a:b]))
+                                    s.colour_bins[:, a:b] if a < s.n_seen else None))
                 rows.append(affine[0, :3] @ s.points[(a + b) // 2] + affine[0, 3])
         # region order: the ranges of all scans that cover the same grid rows one after another, so
         # the histogram lines they hit are still in cache (measured 1.3x faster colour scatter)

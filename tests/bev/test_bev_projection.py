@@ -381,7 +381,12 @@ def test_culling_keeps_every_point_that_can_land_in_the_grid():
     world = np.c_[rng.uniform(-60, 60, (30000, 2)), rng.normal(0, 2, 30000)]
     for k in range(6):
         t = pose_matrix((4.0 * k, 1.5 * k, 0.4 * k, 0.3 * k))
-        acc.add(_to_vehicle(world[rng.choice(len(world), 8000, replace=False)], t), np.ones(8000), t)
+        rgb = None
+        if k % 2:                        # painted scans store seen and unseen points apart: both are culled
+            rgb = rng.integers(0, 256, (8000, 3)).astype(np.float32)
+            rgb[rng.random(8000) < 0.4] = np.nan
+        acc.add(_to_vehicle(world[rng.choice(len(world), 8000, replace=False)], t), np.ones(8000), t, rgb=rgb)
+    assert 0 < acc.scans[1].n_seen < 8000 and acc.scans[0].n_seen == 0
     h, w = spec.shape
     read = total = 0
     for trial in range(12):
@@ -399,7 +404,99 @@ def test_culling_keeps_every_point_that_can_land_in_the_grid():
             kept = np.zeros(len(s.points), bool)
             for a, b in ranges:
                 kept[a:b] = True
+                assert b <= s.n_seen or a >= s.n_seen            # a range is all seen or all unseen
             assert not (lands & ~kept).any()
             read += kept.sum()
             total += len(kept)
     assert read < 0.5 * total                                 # and it does skip most of the rest
+
+
+def _reference_median(values, bins):
+    """Interpolated median of integer colours 0..255 in ``bins`` equal bins, straight from the sorted
+    values: the bin of the lower middle value, the values below it and in it (the definition
+    ``hist_median`` implements with cumulative histograms)."""
+    width = 256 / bins
+    v = np.sort(values)
+    n = len(v)
+    b = int(v[(n - 1) // 2] // width)
+    below = int((v < b * width).sum())
+    in_bin = int(((v >= b * width) & (v < (b + 1) * width)).sum())
+    return np.float32((b + ((n - 1) / 2.0 - below + 0.5) / in_bin) * width - 0.5)
+
+
+def _reference_frame(pts, inten, rgb, spec):
+    """Per output cell, the finest level whose block holds points (lidar) or coloured points (colour),
+    by direct selection over all points: channels (5, H, W), resolution, colour_resolution, count."""
+    h, w = spec.shape
+    r, c = _reference_cells(pts, spec)
+    inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    seen = np.isfinite(rgb).all(axis=1)
+    out = np.full((5, h, w), np.nan, np.float32)
+    res = np.full((h, w), np.nan, np.float32)
+    cres = np.full((h, w), np.nan, np.float32)
+    count = np.zeros((h, w), np.int64)
+    for i in range(h):
+        for j in range(w):
+            count[i, j] = (inside & (r == i) & (c == j)).sum()
+            lidar_done = colour_done = False
+            for level, f in enumerate(spec.factors()):
+                sel = inside & (r // f == i // f) & (c // f == j // f)
+                if not lidar_done and sel.any():
+                    out[0, i, j] = np.float32(inten[sel].sum() / sel.sum())
+                    out[1, i, j] = pts[sel, 2].min()
+                    res[i, j] = spec.resolutions[level]
+                    lidar_done = True
+                if not colour_done and (sel & seen).any():
+                    for k in range(3):
+                        out[2 + k, i, j] = _reference_median(rgb[sel & seen, k], COLOUR_BINS)
+                    cres[i, j] = spec.resolutions[level]
+                    colour_done = True
+    return out, res, cres, count
+
+
+def test_frames_equal_a_direct_per_cell_reference_exactly():
+    """Mean intensity, minimum height, interpolated median colour, counts and the level choices of
+    both the accumulator (seen and unseen points stored apart) and the functional form are exactly
+    those of a direct per-cell computation, on a sparse random cloud where many fine cells are
+    empty and coarse levels fill in."""
+    rng = np.random.default_rng(11)
+    spec = BevGridSpec(1.6, 1.6, 1.6, 1.6, (0.2, 0.4, 0.8))       # 16 x 16 fine cells
+    now = pose_matrix((1.0, 0.5, 0.3))
+    inv_now = np.linalg.inv(now)
+    acc = BevAccumulator(spec, n_scans=4)
+    clouds, rgbs, ref_pts, ref_inten, ref_rgb = [], [], [], [], []
+    for k in range(4):
+        t = pose_matrix((0.3 * k, 0.2 * k, 0.1 * k))
+        n = 160 if k else 400
+        local = rng.uniform(-2.2, 2.2, (n, 2)) if k else rng.uniform(0.0, 0.7, (n, 2))   # scan 0: a dense patch
+        cur = np.c_[local, rng.normal(0, 1, n)]                  # current-frame points
+        u = (spec.forward - cur[:, 0]) / spec.resolution
+        v = (spec.left - cur[:, 1]) / spec.resolution
+        off = lambda a: np.abs(a - np.floor(a) - 0.5) < 0.49      # float32 rounding must not decide the cell
+        cur = cur[off(u) & off(v)]
+        n = len(cur)
+        world = cur @ now[:3, :3].T + now[:3, 3]
+        pts = _to_vehicle(world, t)
+        inten = rng.integers(0, 256, n).astype(np.float64)       # integers: every sum is exact in any order
+        rgb = rng.integers(0, 256, (n, 3)).astype(np.float32)
+        rgb[rng.random(n) < 0.35] = np.nan
+        if k == 2:
+            rgb = None                                           # a scan no camera painted
+        acc.add(pts, inten, t, rgb=rgb)
+        clouds.append((pts, inten, inv_now @ t))
+        rgbs.append(rgb)
+        ref_pts.append(cur)
+        ref_inten.append(inten)
+        ref_rgb.append(np.full((n, 3), np.nan, np.float32) if rgb is None else rgb)
+    channels, res, cres, count = _reference_frame(np.concatenate(ref_pts), np.concatenate(ref_inten),
+                                                  np.concatenate(ref_rgb), spec)
+    assert (count == 0).sum() > 40 and np.isfinite(cres).sum() > 100      # coarse levels are exercised
+    levels = lambda a: set(np.round(a[np.isfinite(a)].astype(float), 3).tolist())
+    assert levels(res) == levels(cres) == {0.2, 0.4, 0.8}
+    assert count.max() > 20
+    for frame in (acc.project(now), project_bev(clouds, rgbs, spec)):
+        np.testing.assert_array_equal(frame.count, count)
+        np.testing.assert_array_equal(frame.resolution, res)
+        np.testing.assert_array_equal(frame.colour_resolution, cres)
+        np.testing.assert_array_equal(frame.channels, channels)
+        assert frame.n_points == count.sum()
