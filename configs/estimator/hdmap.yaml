@@ -1,0 +1,31 @@
+# Online structured HD map estimator, MapLite 2.0 belief update (thesis 4.3.3 "Belief Update";
+# src/estimators/hdmap_estimator.py, whose docstring gives the cost and the update rules).
+# Read by src.estimators.hdmap_estimator.load_estimator_params(cfg) -> HDMapEstimatorParams.
+# The thesis gives delta_max only; W_mu and W_Sigma were "tuned for best performance" without
+# values. Every other value is ours, measured in tests/hdmap/test_hdmap_estimator.py and
+# experiments/bench_hdmap_estimator.py.
+
+delta_max: 10.0            # thesis: m, the distance transforms' clip; likelihood 1 - delta / delta_max
+w_mu: [1.0, 0.2]           # thesis W_mu (values ours, tuned on the val map: 4 drives through Anglet
+                           #   gave mean swath IoU 0.722 / 0.731 / 0.736 / 0.734 at 0.05 / 0.1 / 0.2 / 0.4):
+                           #   weight of the likelihood; of the prior's negative log (x - mu)^2 / (2 sigma^2)
+w_sigma: 0.3               # thesis W_Sigma (value ours): sigma_t^2 = sigma^2 (1 - w_sigma * likelihood)
+w_smooth: 0.05             # ours, beyond the thesis: weight of the squared second difference of
+                           #   consecutive knot offsets (per boundary / lane line); 0 disables
+smooth_eps_m: 0.1          # ours: |v| -> sqrt(v^2 + eps^2) - eps in the cost (a differentiable edge)
+line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rounds the ridge of a 1-2 cell line
+view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
+port_samples: 5            # ours: points along a port line (as src/estimators/hdmap_render.py)
+max_step_sigmas: 3.0       # ours: a parameter moves at most 3 prior sigmas per frame ...
+max_step_m: 5.0            # ours: ... and at most 5 m ...
+max_step_rad: 0.5          # ours: ... or 0.5 rad (port angles)
+min_port_half_m: 0.5       # ours: port_r / port_l >= 0.5 m
+max_port_angle_rad: 1.2    # ours: |port_a| <= 1.2 rad
+var_floor_m2: 0.01         # ours: the update never shrinks a variance below (0.1 m)^2 ...
+var_floor_rad2: 0.0001     # ours: ... or (0.01 rad)^2
+max_iter: 60               # ours: L-BFGS-B iterations per problem (knots, ports) and frame; the next frame
+                           #   continues (val IoU unchanged vs 200; the worst intersection frame 2x faster)
+ftol: 1.0e-7               # ours: L-BFGS-B relative cost tolerance (1e-10 cost 1.4x the time, no gain)
+gtol: 1.0e-5               # ours: L-BFGS-B projected-gradient tolerance
+fd_step_m: 0.01            # ours: central finite-difference step of port_d (a, r, l: analytic)
+cost_tolerance: 1.0e-9     # ours: a result whose cost rose by more than this (relative) is rejected

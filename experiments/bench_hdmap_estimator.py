@@ -1,0 +1,185 @@
+"""Benchmark of the online structured HD map estimator (thesis 4.3.3 "Belief Update") on one CPU core.
+
+The issue's goal: an estimator update per frame with the in-view parameters of one intersection at
+256 x 256, 0.2 m in at most 100 ms (10 Hz). Measured, CPU time (time.process_time) and wall time,
+medians, one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1)):
+
+  drive_*          every frame of a drive through one intersection of the held-out real map
+                   (DEU_Starnberg-1_1_T-1; its SD map derived with 8 m perturbation, seed 0; the
+                   MapLite prior fitted on the two train maps), frames every 4 m, oracle distance
+                   transforms from the GT label raster: the realistic sequential update
+                   (posterior of frame t is the prior of frame t + 1);
+  intersection_*   the drive's frame with the most ports in view, its update repeated ``--repeats``
+                   times from the same belief (the worst case the goal names);
+  crossroads_*     the synthetic 4-way crossroads (tests/hdmap) from a prior perturbed by up to 1 m,
+                   vehicle at the centre: all 4 ports and ~40 knot parameters in view;
+  drivable_sdt     the part of an update spent on the drivable-region transform the estimator
+                   derives from the three class transforms (module doc).
+
+Reports the number of in-view parameters (knots, ports) and the L-BFGS-B iterations / cost
+evaluations. Usage: python experiments/bench_hdmap_estimator.py [--repeats 15]
+Writes experiments/results/bench_hdmap_estimator.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import cv2
+import numpy as np
+
+from src.data.maps.hd_loader import load_hd_map
+from src.data.maps.hd_raster import LabelRasterizer
+from src.data.maps.hd_to_sd import derive_sd_map
+from src.data.maps.sd_map import resample_polyline
+from src.estimators import hdmap_estimator
+from src.estimators.hdmap_estimator import CLASSES, HDMapEstimator
+from src.estimators.hdmap_fit import fit_hd_map
+from src.estimators.hdmap_prior import fit_prior
+from src.estimators.occlusion_distance_transform import class_distance_transforms
+
+REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real")) / "hd_maps"
+TRAIN = {"lanelet2_karlsruhe_mapping_example": REAL / "lanelet2_karlsruhe_mapping_example.osm",
+         "DEU_A9-3_1_T-1": REAL / "DEU_A9-3_1_T-1.xml"}
+HELDOUT = REAL / "DEU_Starnberg-1_1_T-1.xml"
+INTERSECTION = 1            # the Starnberg intersection of tests/hdmap/test_hdmap_estimator.py
+SHAPE, RES = (256, 256), 0.2
+GOAL_S = 0.100
+
+
+def oracle_dts(rast: LabelRasterizer, pose) -> dict:
+    lab = rast.labels(pose[:2], pose[2], SHAPE, RES)
+    return dict(zip(CLASSES, class_distance_transforms(lab, np.ones(SHAPE, bool), resolution=RES, classes=(1, 2, 3))))
+
+
+def drive_poses(hd, intersection_id: int, before_m=50.0, after_m=35.0, step_m=4.0) -> list[np.ndarray]:
+    """Poses every ``step_m`` along a lane path through one intersection (as the estimator tests)."""
+    lane = hd.lanes[hd.intersections[intersection_id].lane_ids[0]]
+
+    def chain(key, reach):
+        out, length, cur = [], 0.0, lane.id
+        while length < reach and getattr(hd.lanes[cur], key):
+            cur = getattr(hd.lanes[cur], key)[0]
+            out.append(cur)
+            length += hd.lanes[cur].length
+        return out
+
+    ids = chain("predecessors", before_m)[::-1] + [lane.id] + chain("successors", after_m)
+    path = resample_polyline(np.concatenate([hd.lanes[i].centerline() for i in ids]), 1.0)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    poses = []
+    for q in np.arange(0.0, s[-1], step_m):
+        i = min(int(np.searchsorted(s, q)), len(path) - 2)
+        d = path[i + 1] - path[i]
+        poses.append(np.array([*path[i], np.arctan2(d[1], d[0])]))
+    return poses
+
+
+def timed_update(est: HDMapEstimator, dts, pose):
+    t, c = time.perf_counter(), time.process_time()
+    rep = est.update(dts, RES, pose)
+    return rep, time.perf_counter() - t, time.process_time() - c
+
+
+def repeat_update(model, dts, pose, repeats: int) -> dict:
+    """The same update from the same belief ``repeats`` times: medians and the report of the last."""
+    wall, cpu = [], []
+    for _ in range(repeats):
+        rep, w, c = timed_update(HDMapEstimator(model), dts, pose)
+        wall.append(w)
+        cpu.append(c)
+    return {"s": round(float(np.median(wall)), 5), "cpu_s": round(float(np.median(cpu)), 5),
+            "vs_goal_100ms": round(float(np.median(cpu)) / GOAL_S, 3), **summary(rep)}
+
+
+def summary(rep) -> dict:
+    return {"ok": rep.ok, "n_in_view": rep.n_in_view, "n_knots": rep.n_knots, "n_ports": rep.n_ports,
+            "iterations": rep.iterations, "evaluations": rep.evaluations,
+            "delta_before_m": round(rep.delta_before, 4), "delta_after_m": round(rep.delta_after, 4)}
+
+
+def crossroads_case(repeats: int) -> dict:
+    from tests.hdmap import (
+        conftest as fixtures,  # the known-answer maps (pure functions)
+    )
+    from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+
+    hd = fixtures.crossroads.__wrapped__()
+    fit = fit_hd_map(hd, exact_crossroads_sd(), iou_resolution_m=0)
+    m = fit.model
+    rng = np.random.default_rng(0)
+    scale = np.where(m.ptype == 4, 0.1, 1.0)
+    prior = m.copy_values(fit.theta + rng.uniform(-1, 1, m.n_params) * scale, np.where(m.ptype == 4, 0.05, 1.0))
+    pose = np.array([0.0, -1.75, 0.0])
+    return repeat_update(prior, oracle_dts(LabelRasterizer(hd), pose), pose, repeats)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--out", default=str(ROOT / "experiments" / "results" / "bench_hdmap_estimator.json"))
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    load_start = list(os.getloadavg())
+
+    fits = []
+    for name, path in TRAIN.items():
+        hd = load_hd_map(path)
+        fits.append(fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=0), iou_resolution_m=0, name=name))
+    prior = fit_prior(fits, {"train": sorted(TRAIN)})
+    hd = load_hd_map(HELDOUT)
+    model, _ = prior.model_for(derive_sd_map(hd, 8.0, seed=0))
+    rast = LabelRasterizer(hd)
+    poses = drive_poses(hd, INTERSECTION)
+    frames = [oracle_dts(rast, p) for p in poses]
+
+    est = HDMapEstimator(model)
+    rows, beliefs = [], []
+    for dts, pose in zip(frames, poses):
+        beliefs.append(est.model.copy_values(est.model.mean, est.model.var))
+        rep, w, c = timed_update(est, dts, pose)
+        rows.append((rep, w, c))
+    cpu = np.array([c for _, _, c in rows])
+    wall = np.array([w for _, w, _ in rows])
+    k = int(np.argmax([r.n_ports * 1000 + r.n_in_view for r, _, _ in rows]))
+
+    grid_cpu = []
+    for _ in range(args.repeats):
+        c = time.process_time()
+        hdmap_estimator._Grid(frames[k], RES, poses[k], 10.0, 1.0)
+        grid_cpu.append(time.process_time() - c)
+
+    result = {
+        "grid": list(SHAPE), "resolution_m": RES, "threads": 1,
+        "drive": {"map": HELDOUT.stem, "intersection": INTERSECTION, "frames": len(rows),
+                  "all_ok": all(r.ok for r, _, _ in rows),
+                  "median_s": round(float(np.median(wall)), 5), "median_cpu_s": round(float(np.median(cpu)), 5),
+                  "p90_cpu_s": round(float(np.percentile(cpu, 90)), 5), "max_cpu_s": round(float(cpu.max()), 5),
+                  "median_vs_goal_100ms": round(float(np.median(cpu)) / GOAL_S, 3),
+                  "frames_over_goal": int((cpu > GOAL_S).sum()),
+                  "median_n_in_view": float(np.median([r.n_in_view for r, _, _ in rows])),
+                  "median_iterations": float(np.median([r.iterations for r, _, _ in rows])),
+                  "max_ports_in_view": int(max(r.n_ports for r, _, _ in rows))},
+        "intersection": {"frame": k, **repeat_update(beliefs[k], frames[k], poses[k], args.repeats)},
+        "crossroads": crossroads_case(args.repeats),
+        "drivable_sdt_cpu_s": round(float(np.median(grid_cpu)), 5),
+        "repeats": args.repeats, "machine": platform.platform(), "cpu_count": os.cpu_count(),
+        "load_average_start": load_start, "load_average": list(os.getloadavg()),
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,278 @@
+"""Known-answer tests of the online structured HD map estimator (thesis 4.3.3 "Belief Update"):
+perfect SD maps plus ground-truth ("oracle") distance transforms recover the true parameters from a
+perturbed prior; out-of-view parameters stay unchanged; the smoothness term removes a kink; bad
+frames and a diverging optimisation leave the estimate as it was; on a real map the posterior's
+road-region IoU beats the MapLite prior's."""
+
+
+import numpy as np
+import pytest
+import yaml
+from scipy.optimize import OptimizeResult
+from scipy.spatial import cKDTree
+
+from src.data.maps.hd_loader import load_hd_map
+from src.data.maps.hd_raster import (
+    BACKGROUND,
+    ROAD,
+    LabelRasterizer,
+    fill_polygons,
+    grid_coordinates,
+    world_to_pixel,
+)
+from src.data.maps.hd_to_sd import derive_sd_map
+from src.data.maps.sd_map import resample_polyline
+from src.estimators import hdmap_estimator
+from src.estimators.hdmap_estimator import (
+    CLASSES,
+    HDMapEstimator,
+    HDMapEstimatorParams,
+    load_estimator_params,
+)
+from src.estimators.hdmap_fit import fit_hd_map
+from src.estimators.hdmap_model import LB, LINE, PORT_A, PORT_D, PORT_L, PORT_R, RB
+from src.estimators.hdmap_prior import fit_prior
+from src.estimators.hdmap_render import render
+from src.estimators.occlusion_distance_transform import class_distance_transforms
+from tests.hdmap.conftest import OTHER_MAPS, ROOT, need
+from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+
+SHAPE, RES = (256, 256), 0.2      # the thesis's BEV: 51.2 m at 0.2 m
+
+
+def oracle_dts(rasterizer: LabelRasterizer, pose, shape=SHAPE, res=RES, labels=None) -> dict:
+    """The GT label raster around ``pose`` -> the three class SDTs the estimator reads (all cells valid)."""
+    lab = rasterizer.labels(pose[:2], pose[2], shape, res) if labels is None else labels
+    d = class_distance_transforms(lab, np.ones(shape, bool), resolution=res, classes=(1, 2, 3))
+    return dict(zip(CLASSES, d))
+
+
+def perturbed(fit, seed=0, knot_m=1.0, port_m=1.0, port_rad=0.1, var_m2=1.0, var_rad2=0.05):
+    """The fitted (true) model with every mean moved by up to the given amounts, variances set."""
+    m = fit.model
+    rng = np.random.default_rng(seed)
+    scale = np.where(np.isin(m.ptype, (RB, LB, LINE)), knot_m, np.where(m.ptype == PORT_A, port_rad, port_m))
+    mean = fit.theta + rng.uniform(-1, 1, m.n_params) * scale
+    var = np.where(m.ptype == PORT_A, var_rad2, var_m2)
+    return m.copy_values(mean, var)
+
+
+def drive(est, hd, poses):
+    rast = LabelRasterizer(hd)
+    seen = np.zeros(est.model.n_params, int)
+    reports = []
+    for pose in poses:
+        rep = est.update(oracle_dts(rast, pose), RES, pose)
+        assert rep.ok, rep.message
+        seen[rep.in_view] += 1
+        reports.append(rep)
+    return seen, reports
+
+
+def terminal_knots(model) -> np.ndarray:
+    """(P,) bool: knots at a road's terminal end, where the knot's normal runs along the road's end
+    edge: every offset there has delta = 0, so the frame cannot measure them."""
+    out = np.zeros(model.n_params, bool)
+    deg = model.degree
+    for ek in model.edges.values():
+        e = model.sd.edges[ek.edge]
+        for k, node in ((0, e.u), (-1, e.v)):
+            if deg[node] == 1:
+                out[ek.rb[k]] = out[ek.lb[k]] = True
+                out[ek.lines[k]] = True
+    return out
+
+
+# ---- config ---------------------------------------------------------------------------------
+def test_config_file_loads_and_names_bad_keys():
+    cfg = yaml.safe_load((ROOT / "configs" / "estimator" / "hdmap.yaml").read_text())
+    p = load_estimator_params(cfg)
+    assert p.delta_max == 10.0 and p.w_mu == (1.0, 0.2) and p.w_smooth == 0.05
+    assert load_estimator_params(None) == HDMapEstimatorParams()
+    with pytest.raises(ValueError, match="unknown keys.*w_prior"):
+        load_estimator_params({"w_prior": 1.0})
+    with pytest.raises(ValueError, match="w_sigma"):
+        load_estimator_params({"w_sigma": 1.5})
+
+
+# ---- known answers ----------------------------------------------------------------------------
+def test_crossroads_recovers_the_true_parameters(crossroads):
+    fit = fit_hd_map(crossroads, exact_crossroads_sd(), iou_resolution_m=0)
+    prior = perturbed(fit)
+    est = HDMapEstimator(prior)
+    poses = [np.array([x, -1.75, 0.0]) for x in np.arange(-40.0, 41.0, 5.0)]   # along the x arms
+    seen, reports = drive(est, crossroads, poses)
+    m, post = est.model, est.model.mean
+    err = np.abs(post - fit.theta)
+    knots = (seen >= 2) & np.isin(m.ptype, (RB, LB, LINE)) & ~terminal_knots(m)
+    assert knots.sum() >= 60
+    assert np.abs(prior.mean - fit.theta)[knots].max() > 0.9          # the prior was off by up to 1 m
+    # measured: max 0.13 / median 0.05 m (0.1 m = half a 0.2 m cell: the raster's own quantisation)
+    assert err[knots].max() <= 0.15 and np.median(err[knots]) <= 0.08
+    ports = m.groups_union((PORT_D, PORT_R, PORT_L))
+    assert (seen[ports] >= 2).all()
+    # measured: port_d 0.07, port_r / port_l 0.12 / 0.20 m, port_a 0.007 rad
+    assert err[ports].max() <= 0.3
+    assert err[m.groups["port_a"]].max() <= 0.02
+    assert np.all(est.model.var[seen > 0] < prior.var[seen > 0])       # measured -> more certain
+    assert all(r.cost_after <= r.cost_before for r in reports)
+    # the prior the estimator was built from is not modified
+    assert not np.shares_memory(est.model.mean, prior.mean)
+
+
+def test_straight_road_recovers_boundaries_and_lane_lines(straight_road):
+    sd = derive_sd_map(straight_road, 0.0)
+    fit = fit_hd_map(straight_road, sd, iou_resolution_m=0)
+    est = HDMapEstimator(perturbed(fit, seed=1))
+    seen, _ = drive(est, straight_road, [np.array([x, -3.3, 0.0]) for x in np.arange(-30.0, 31.0, 5.0)])
+    m = est.model
+    err = np.abs(m.mean - fit.theta)
+    for types in ((RB, LB), (LINE,)):
+        sel = (seen >= 2) & np.isin(m.ptype, types) & ~terminal_knots(m)
+        assert sel.sum() >= 30
+        assert err[sel].max() <= 0.15, (types, err[sel].max())     # measured: 0.11 (rb / lb), 0.08 m (lines)
+
+
+def test_out_of_view_parameters_stay_exactly_unchanged(crossroads):
+    fit = fit_hd_map(crossroads, exact_crossroads_sd(), iou_resolution_m=0)
+    prior = perturbed(fit, seed=2)
+    est = HDMapEstimator(prior)
+    pose = np.array([35.0, -1.75, 0.0])                 # on the +x arm, the intersection behind, out of view
+    rep = est.update(oracle_dts(LabelRasterizer(crossroads), pose), RES, pose)
+    assert rep.ok and rep.n_ports == 0 and rep.n_in_view == rep.in_view.size > 10
+    out = np.setdiff1d(np.arange(prior.n_params), rep.in_view)
+    np.testing.assert_array_equal(est.model.mean[out], prior.mean[out])
+    np.testing.assert_array_equal(est.model.var[out], prior.var[out])
+    assert np.all(est.model.mean[rep.in_view] != prior.mean[rep.in_view])
+    # every in-view parameter's anchor (its knot point) lies in the 51.2 m grid
+    assert est.model.in_view(pose, 25.6, theta=prior.mean)[rep.in_view].all()
+
+
+def _kinked_labels(hd, model, pose, knot, bump_m):
+    """GT labels with the road region pushed out by ``bump_m`` over +-2.4 m around one knot's point."""
+    rast = LabelRasterizer(hd)
+    lab = rast.labels(pose[:2], pose[2], SHAPE, RES)
+    xy = grid_coordinates(pose[:2], pose[2], SHAPE, RES)
+    base, n, off = model.base[knot], model.normal[knot], model.mean[knot]
+    rel = xy - base
+    lateral = rel @ n
+    along = rel @ np.array([n[1], -n[0]])
+    out = np.sign(off)
+    bump = (np.abs(along) <= 2.4) & (out * lateral > abs(off)) & (out * lateral <= abs(off) + bump_m)
+    lab[bump] = ROAD
+    return lab
+
+
+def test_smoothness_removes_the_kink_of_one_corrupted_knot(straight_road):
+    fit = fit_hd_map(straight_road, derive_sd_map(straight_road, 0.0), iou_resolution_m=0)
+    m = fit.model
+    (ek,) = m.edges.values()
+    knot = int(ek.rb[10])                          # mid-road
+    pose = np.array([*m.base[knot], 0.0])
+    truth = m.copy_values(fit.theta, np.full(m.n_params, 4.0))     # an uncertain prior: sigma 2 m
+    lab = _kinked_labels(straight_road, truth, pose, knot, bump_m=1.5)
+    dts = oracle_dts(None, pose, labels=lab)
+    moved = {}
+    for w in (0.0, 0.05):
+        est = HDMapEstimator(truth, HDMapEstimatorParams(w_smooth=w))
+        assert est.update(dts, RES, pose).ok
+        moved[w] = np.abs(est.model.mean[ek.rb] - fit.theta[ek.rb])
+    # without the term the corrupted knot follows the bump (a 1.5 m kink); with it the boundary stays
+    # straight: measured 1.5 m vs 0.17 m at the knot, neighbours within 0.1 m
+    assert moved[0.0][10] > 1.2
+    assert moved[0.05][10] < 0.3 and np.delete(moved[0.05], 10)[5:16].max() < 0.15
+
+
+# ---- faults: ok=False, estimate unchanged ------------------------------------------------------
+@pytest.fixture
+def crossroads_estimator(crossroads):
+    fit = fit_hd_map(crossroads, exact_crossroads_sd(), iou_resolution_m=0)
+    pose = np.array([-5.0, -1.75, 0.0])
+    return HDMapEstimator(perturbed(fit, seed=3)), oracle_dts(LabelRasterizer(crossroads), pose), pose
+
+
+def _unchanged(est, rep, before, want):
+    assert not rep.ok and want in rep.message and "unchanged" in rep.message, rep.message
+    np.testing.assert_array_equal(est.model.mean, before[0])
+    np.testing.assert_array_equal(est.model.var, before[1])
+
+
+def test_bad_frames_keep_the_estimate(crossroads_estimator):
+    est, dts, pose = crossroads_estimator
+    before = (est.model.mean.copy(), est.model.var.copy())
+    nan = {k: np.full_like(v, np.nan) for k, v in dts.items()}
+    _unchanged(est, est.update(nan, RES, pose), before, "no valid pixels")
+    _unchanged(est, est.update({**dts, "road": dts["road"][:100]}, RES, pose), before, "shapes")
+    _unchanged(est, est.update({k: dts[k] for k in ("road", "lane_line")}, RES, pose), before, "intersection")
+    _unchanged(est, est.update({**dts, "road": dts["road"][0]}, RES, pose), before, "expected (H, W)")
+    _unchanged(est, est.update(dts, -0.2, pose), before, "resolution")
+    _unchanged(est, est.update(dts, RES, np.array([0.0, np.nan, 0.0])), before, "pose")
+    _unchanged(est, est.update(dts, RES, np.array([500.0, 500.0, 0.0])), before, "no parameters in view")
+    # one valid pixel: nothing in view either
+    one = {k: np.where(np.arange(v.size).reshape(v.shape) == 0, v, np.nan) for k, v in dts.items()}
+    _unchanged(est, est.update(one, RES, pose), before, "no parameters in view")
+
+
+@pytest.mark.parametrize("result", ["nan", "far", "worse"])
+def test_a_diverging_optimisation_keeps_the_estimate(crossroads_estimator, monkeypatch, result):
+    est, dts, pose = crossroads_estimator
+    before = (est.model.mean.copy(), est.model.var.copy())
+
+    def broken(fun, x0, jac, method, bounds, options):
+        x = {"nan": np.full_like(x0, np.nan), "far": x0 + 1e3,
+             "worse": np.clip(x0 + 0.5 * (bounds[:, 1] - x0), None, bounds[:, 1])}[result]
+        return OptimizeResult(x=x, nit=1, nfev=1, success=False)
+
+    monkeypatch.setattr(hdmap_estimator, "minimize", broken)
+    want = {"nan": "non-finite", "far": "step bounds", "worse": "cost rose"}[result]
+    _unchanged(est, est.update(dts, RES, pose), before, want)
+
+
+# ---- a real map ---------------------------------------------------------------------------------
+def drive_through(hd, intersection_id, before_m=50.0, after_m=35.0, step_m=4.0):
+    """Poses (x, y, yaw) every ``step_m`` along a lane path through one intersection, and the path."""
+    lane = hd.lanes[hd.intersections[intersection_id].lane_ids[0]]
+
+    def chain(key, reach):
+        out, length, cur = [], 0.0, lane.id
+        while length < reach and getattr(hd.lanes[cur], key):
+            cur = getattr(hd.lanes[cur], key)[0]
+            out.append(cur)
+            length += hd.lanes[cur].length
+        return out
+
+    ids = chain("predecessors", before_m)[::-1] + [lane.id] + chain("successors", after_m)
+    path = resample_polyline(np.concatenate([hd.lanes[i].centerline() for i in ids]), 1.0)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    poses = []
+    for q in np.arange(0.0, s[-1], step_m):
+        i = min(int(np.searchsorted(s, q)), len(path) - 2)
+        d = path[i + 1] - path[i]
+        poses.append(np.array([*path[i], np.arctan2(d[1], d[0])]))
+    return poses, path
+
+
+def swath_iou(hd, model, path, half_width=15.0, res=0.5) -> float:
+    """Road-region IoU of the rendered model against the GT drivable cells within ``half_width`` of the
+    path (thesis 4.4.3: a 30 m swath around the vehicle)."""
+    lo, hi = path.min(0) - half_width - 2, path.max(0) + half_width + 2
+    centre = 0.5 * (lo + hi)
+    shape = (int(np.ceil((hi[0] - lo[0]) / res)), int(np.ceil((hi[1] - lo[1]) / res)))
+    dist, _ = cKDTree(resample_polyline(path, 0.25)).query(grid_coordinates(centre, 0.0, shape, res).reshape(-1, 2))
+    swath = (dist <= half_width).reshape(shape)
+    gt = LabelRasterizer(hd).labels(centre, 0.0, shape, res) != BACKGROUND
+    est = fill_polygons(shape, [world_to_pixel(p, centre, 0.0, shape, res) for p in render(model).road_region()])
+    return float(np.count_nonzero(gt & est & swath) / np.count_nonzero((gt | est) & swath))
+
+
+def test_real_map_posterior_beats_the_prior(train_fits):
+    hd = load_hd_map(need(OTHER_MAPS["DEU_Starnberg-1_1_T-1"]))
+    prior = fit_prior([f for _, f in train_fits.values()], {"train": sorted(train_fits)})
+    model, _ = prior.model_for(derive_sd_map(hd, 8.0, seed=0))
+    poses, path = drive_through(hd, 1)
+    est = HDMapEstimator(model)
+    _, reports = drive(est, hd, poses)
+    assert max(r.n_ports for r in reports) >= 3                # the intersection's ports were in view
+    iou_prior, iou_post = swath_iou(hd, model, path), swath_iou(hd, est.model, path)
+    # measured: prior 0.750, posterior 0.825 (the fit of the GT itself reaches 0.886 here)
+    assert iou_post > iou_prior + 0.03, (iou_prior, iou_post)
