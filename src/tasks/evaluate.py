@@ -79,6 +79,10 @@ def run(cfg: DictConfig) -> dict:
         from src.models.bev_segmentation_benchmark import run_benchmark as run_bev
 
         return run_bev(cfg)
+    if cfg.benchmark.name == "hdmap":  # MapLite 2.0 HD maps on held-out real maps (thesis Table 4.2, Fig. 4-6)
+        from src.tasks.hdmap_benchmark import run_benchmark as run_hdmap
+
+        return run_hdmap(cfg)
     if cfg.benchmark.name == "maplite":  # closed-loop MapLite benchmark (thesis Table 3.2), no GROUNDED data
         from src.sim.maplite.evaluate import run_benchmark as run_maplite
 
