@@ -13,6 +13,10 @@ w_sigma: 0.3               # thesis W_Sigma (value ours): sigma_t^2 = sigma^2 (1
 w_smooth: 0.05             # ours, beyond the thesis: weight of the squared second difference of
                            #   consecutive knot offsets (per boundary / lane line); 0 disables
 smooth_eps_m: 0.1          # ours: |v| -> sqrt(v^2 + eps^2) - eps in the cost (a differentiable edge)
+edge_tau_m: 0.2            # ours (issue 7): oriented boundary cost, slope sign * clip(E, -tau, tau) / tau along
+                           #   the knot normal (val map Anglet, 5 drives, IoU MapLite 2.0 / Oracle:
+                           #   0.941 / 0.938 at 0.2, 0.940 / 0.936 at 0.5, 0.935 / 0.929 at 1.0)
+edge_step_m: 0.1           # ours: spacing (m) of the sampled normal profile of that cost (half a 0.2 m cell)
 line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rounds the ridge of a 1-2 cell line
 view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
 port_samples: 5            # ours: points along a port line (as src/estimators/hdmap_render.py)

@@ -20,6 +20,18 @@ field is interpolated, then the distance taken, so that the zero crossing lies o
   delta_max, NaN where the frame has no data), computed once per frame; delta = |E|. The road
   class alone would put an edge at every painted line and at the road / intersection seam, and
   max(SDT_c) is only ~1 cell deep next to those seams.
+  Ours, the cost of a boundary is ORIENTED (issue 7): |E| has a minimum on every edge, so a prior
+  off by more than half the road width starts nearer the wrong edge (the other side of the road, a
+  parked car's outline, the curb of a neighbouring road) and is pulled onto it: rb and lb collapse
+  together, the road leaves the driven lane (Anglet drive2 / 3 / 4 lost 10-25 % of their trace
+  accuracy, with ground-truth labels too). A right boundary must have the road on its inner (+n)
+  side, a left one on its -n side, so along the knot's normal the cost's slope is
+  sign * clip(E, -tau, tau) / tau (sign +1 for rb, -1 for lb; tau = ``edge_tau_m``): inside the
+  road the boundary moves outwards, outside it moves inwards, and only an edge with the road on the
+  inner side is a minimum. The cost is that slope's integral along the normal over the frame's
+  step bounds (sampled every ``edge_step_m``, trapezoid; NaN = no data = slope 0), exact and
+  piecewise quadratic, shifted so that its minimum over the bounds is 0. Near the right edge it
+  equals |E| (slope +-1 beyond tau), so a wrong feature still pulls at most 1 per metre.
 - ports: the port line lies on the edge of the intersection region, |SDT_intersection|, with
   X(theta) per parameter as the thesis describes: port_d the port centre (the point at distance
   theta_d from the node), port_a ``port_samples`` points along the line, port_r / port_l the
@@ -39,9 +51,10 @@ the in-view parameters x (mu, sigma^2 = the previous belief):
          + sum_i  w_mu[1] * (x_i - mu_i)^2 / (2 sigma_i^2)       (negative log of the Gaussian prior)
          + w_smooth * sum_triples (theta_a - 2 theta_b + theta_c)^2
 
-d_i is delta_i with two changes that keep the optimiser well posed: |.| is smoothed to
-sqrt(v^2 + eps^2) - eps (eps = ``smooth_eps_m``), and a lane line uses -SDT_lane_line (negative
-inside the painted strip, smallest on its centre line) rather than the flat-bottomed max(., 0).
+d_i is delta_i with changes that keep the optimiser well posed: a boundary uses the oriented
+cost above; elsewhere |.| is smoothed to sqrt(v^2 + eps^2) - eps (eps = ``smooth_eps_m``), and a
+lane line uses -SDT_lane_line (negative inside the painted strip, smallest on its centre line)
+rather than the flat-bottomed max(., 0). The variance update and the report use delta_i itself.
 The linear (not squared) distance keeps the thesis's likelihood shape: the pull of a measurement
 is bounded, so a far-off, wrong feature cannot drag a parameter arbitrarily. Each parameter is one
 term of the sum over Theta_t.
@@ -56,7 +69,8 @@ guess (often the prior), and tying a measured knot to it would bias the measurem
 
 Solver: scipy.optimize.minimize (L-BFGS-B), two independent problems (knots and ports do not
 share a term while the rendered-knot set is held at the frame's start): the knots with the
-analytic gradient (pixel position is affine in theta: base + theta * normal), the ports with
+analytic gradient (pixel position is affine in theta: base + theta * normal; a boundary's
+gradient is its profile's interpolated slope), the ports with
 the analytic gradient in port_a / port_r / port_l (a port point is centre + c * direction, c
 linear in r and l) and central finite differences in port_d (the centre and its direction follow
 the SD polyline), batched over the ports (one evaluation per +-h for all of them). Each problem
@@ -88,6 +102,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from src.estimators.hdmap_model import (
+    LB,
     LINE,
     PORT_A,
     PORT_D,
@@ -111,6 +126,8 @@ class HDMapEstimatorParams:
     w_sigma: float = 0.3                    # thesis W_Sigma (tuned): share of the variance a perfect measurement removes
     w_smooth: float = 0.05                  # ours: second-difference smoothness of knot offsets, 0 = off
     smooth_eps_m: float = 0.1               # ours: |v| -> sqrt(v^2 + eps^2) - eps in the cost
+    edge_tau_m: float = 0.2                 # ours: oriented boundary cost, slope clip(E, -tau, tau) / tau
+    edge_step_m: float = 0.1                # ours: spacing of the oriented boundary cost's normal profile
     line_blur_m: float = 0.2                # ours: Gaussian sigma on the lane-line field (rounds its ridge)
     view_margin_m: float = 0.5              # ours: in view = all points this far inside the grid, with data
     port_samples: int = 5                   # ours: points along a port line (src.estimators.hdmap_render)
@@ -130,7 +147,7 @@ class HDMapEstimatorParams:
     def validate(self) -> HDMapEstimatorParams:
         def bad(name, want):
             raise ValueError(f"hdmap estimator params: {name}={getattr(self, name)!r}; expected {want}")
-        positive = ("delta_max", "smooth_eps_m", "max_step_sigmas", "max_step_m", "max_step_rad",
+        positive = ("delta_max", "smooth_eps_m", "edge_tau_m", "edge_step_m", "max_step_sigmas", "max_step_m", "max_step_rad",
                     "min_port_half_m", "max_port_angle_rad", "var_floor_m2", "var_floor_rad2", "ftol", "gtol",
                     "fd_step_m")
         for name in positive:
@@ -577,14 +594,52 @@ class _KnotProblem:
             self.T_pos = pos[T[(pos[T] >= 0).all(axis=1)]]    # (T, 3) positions in x
         else:
             self.T_pos = np.zeros((0, 3), int)
+        self._profiles()
+
+    def _profiles(self) -> None:
+        """The oriented boundary cost of every rb / lb knot along its normal over [lo, hi] (module doc):
+        slope sign * clip(E, -tau, tau) / tau at ``edge_step_m`` spacing, integrated (trapezoid), so
+        the cost is its exact integral (piecewise quadratic) and the gradient the interpolated slope."""
+        p, m = self.est.params, self.est.model
+        self.bnd = np.flatnonzero(self.fid == EDGE)
+        self.lin = np.flatnonzero(self.fid != EDGE)
+        lo, hi = self.lo[self.bnd], self.hi[self.bnd]
+        J = max(int(np.ceil(np.max(hi - lo, initial=0.0) / p.edge_step_m)), 1)
+        self.p_lo, self.p_h, self.p_J = lo, (hi - lo) / J, J
+        u = lo[:, None] + self.p_h[:, None] * np.arange(J + 1)[None]                  # (B, J + 1)
+        cr = self.base[self.bnd, None, :] + u[..., None] * self.dir[self.bnd, None, :]
+        val, _, _ = self.sample(np.full(u.shape, EDGE), cr)
+        sign = np.where(m.ptype[self.knots[self.bnd]] == LB, -1.0, 1.0)[:, None]
+        slope = np.where(np.isfinite(val), sign * np.clip(val, -p.edge_tau_m, p.edge_tau_m) / p.edge_tau_m, 0.0)
+        C = np.concatenate([np.zeros((len(lo), 1)),
+                            np.cumsum(0.5 * self.p_h[:, None] * (slope[:, 1:] + slope[:, :-1]), axis=1)], axis=1)
+        self.p_slope, self.p_C = slope, C - C.min(axis=1, keepdims=True)
+
+    def _boundary(self, xb: np.ndarray):
+        """Oriented cost and its gradient of the boundary knots at offsets ``xb``."""
+        h = np.where(self.p_h > 0, self.p_h, 1.0)
+        j = np.clip(np.floor((xb - self.p_lo) / h), 0, self.p_J - 1).astype(int)
+        f = np.where(self.p_h > 0, xb - (self.p_lo + j * self.p_h), 0.0)
+        r = np.arange(len(xb))
+        s0, s1, c0 = self.p_slope[r, j], self.p_slope[r, j + 1], self.p_C[r, j]
+        ds = (s1 - s0) / h
+        return c0 + f * (s0 + 0.5 * f * ds), s0 + f * ds
 
     def __call__(self, x: np.ndarray):
-        cr = self.base + x[:, None] * self.dir
-        val, dc, dr = self.sample(self.fid, cr)
-        d, gc, gr = self.est._dist(self.fid, val, dc, dr, smooth=True)
         e = x - self.mu
-        cost = self.w_like * d.sum() + 0.5 * self.w_prior * np.sum(e * e / self.var)
-        grad = self.w_like * (gc * self.dir[:, 0] + gr * self.dir[:, 1]) + self.w_prior * e / self.var
+        cost = 0.5 * self.w_prior * np.sum(e * e / self.var)
+        grad = self.w_prior * e / self.var
+        if self.bnd.size:
+            cb, gb = self._boundary(x[self.bnd])
+            cost += self.w_like * cb.sum()
+            grad[self.bnd] += self.w_like * gb
+        if self.lin.size:
+            li = self.lin
+            cr = self.base[li] + x[li, None] * self.dir[li]
+            val, dc, dr = self.sample(self.fid[li], cr)
+            d, gc, gr = self.est._dist(self.fid[li], val, dc, dr, smooth=True)
+            cost += self.w_like * d.sum()
+            grad[li] += self.w_like * (gc * self.dir[li, 0] + gr * self.dir[li, 1])
         if self.T_pos.size:
             z = x[self.T_pos]
             s2 = z[:, 0] - 2.0 * z[:, 1] + z[:, 2]

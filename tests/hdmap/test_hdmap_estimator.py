@@ -133,6 +133,34 @@ def test_straight_road_recovers_boundaries_and_lane_lines(straight_road):
         assert err[sel].max() <= 0.15, (types, err[sel].max())     # measured: 0.11 (rb / lb), 0.08 m (lines)
 
 
+
+def test_boundaries_far_off_find_their_own_edge_not_the_nearest_one(straight_road):
+    """A prior shifted sideways by more than half the road: its right boundary starts inside the road,
+    nearer the LEFT edge. An unsigned |E| pulls it onto that edge (the road collapses off the driven
+    lane: issue 7, Anglet drive2); the oriented boundary cost only accepts an edge with the road on the
+    boundary's inner side, so rb and lb each return to their own edge."""
+    sd = derive_sd_map(straight_road, 0.0)
+    fit = fit_hd_map(straight_road, sd, iou_resolution_m=0)
+    m = fit.model
+    knot = np.isin(m.ptype, (RB, LB, LINE))
+    shift = 6.5                                      # road 10.25 m wide: rb at -0.5 m is 3.75 m from lb's edge
+    prior = m.copy_values(fit.theta + shift * knot, np.where(knot, 9.0, 1.0))
+    rb_edge = fit.theta[m.groups["rb"]]
+    assert np.all(rb_edge + shift > 0.5 * (rb_edge + fit.theta[m.groups["lb"]]))   # nearer the wrong edge
+    est = HDMapEstimator(prior)
+    poses = [np.array([x, -3.3, 0.0]) for x in np.arange(-30.0, 31.0, 5.0)]
+    seen, _ = drive(est, straight_road, poses)
+    err = np.abs(est.model.mean - fit.theta)
+    # two 5 m steps needed: knots seen in 4+ frames (a knot at the grid's border sees only part of its normal)
+    sel = (seen >= 4) & np.isin(m.ptype, (RB, LB)) & ~terminal_knots(m)
+    assert sel.sum() >= 30
+    # measured: max 0.12 m; with the unsigned |E| rb ends on the left edge, ~10 m off
+    assert err[sel].max() <= 0.15, err[sel].max()
+    # the driven lane (y = -3.3; the SD line is y = 0, knot normals +y) lies inside the estimated road
+    (ek,) = m.edges.values()
+    driven = np.abs(ek.s - 50.0) <= 30.0
+    assert np.all(est.model.mean[ek.rb[driven]] < -3.3) and np.all(est.model.mean[ek.lb[driven]] > -3.3)
+
 def test_out_of_view_parameters_stay_exactly_unchanged(crossroads):
     fit = fit_hd_map(crossroads, exact_crossroads_sd(), iou_resolution_m=0)
     prior = perturbed(fit, seed=2)
