@@ -23,3 +23,5 @@ model:
     correlation_length_m: 50.0   # ours: src.data.maps.hd_to_sd default
     seeds: [0, 1, 2, 3]          # ours: SD perturbations per train map (more residual samples)
     iou_resolution_m: 0.5        # ours: raster cell of the fit IoU
+    port_fit: geometric          # ours: ports at the GT road ends; "region": ports refined for the rendered
+                                 # region (hdmap_fit doc; fit IoU up, val prior IoU 0.578 -> 0.570, so off)

@@ -21,6 +21,16 @@ its direction against the outward normal theta_a, its end points theta_r / theta
 the fit reproduces the GT port corners exactly; the intersection polygon joins them with straight
 lines (the thesis's model limitation, 4.4.3).
 
+Port refinement (``ports="region"``, ours; what ``train.py model=maplite_prior`` uses): the model
+joins the port corners by straight chords, so the GT road ends (above) are not the ports whose
+rendering best matches a junction with flared kerbs (a port far out makes a chord that cuts
+across the kerb corners). Per intersection, each port's distance is then chosen from a 1 m grid
+(``PORT_GRID_M`` up to ``PORT_MAX_M``, at most ``PORT_MAX_FRAC`` of the edge), with its line
+perpendicular and its ends on the fitted road boundaries there, or kept at the GT road end,
+whichever gives the highest road-region IoU in a window around the node (``PORT_WINDOW_M`` beyond
+the farthest GT port, raster ``PORT_RES_M``); coordinate ascent over the node's ports,
+``PORT_SWEEPS`` sweeps. Default ``ports="geometric"`` keeps the GT road ends (known-answer tests).
+
 Unmeasured parameters get values interpolated along the edge from measured knots (else a
 nominal ``NOMINAL_LANE_WIDTH_M`` layout) so that the fitted map renders everywhere; ``measured``
 says which values the prior may learn from. Fit quality: road-region IoU of the rendered fit
@@ -51,6 +61,14 @@ LINE_MERGE_M = 0.2          # ours: lane boundary hits this close are one lane l
 MATCH_M = 30.0              # ours: SD node to GT intersection centroid, farther = unmatched
 NOMINAL_LANE_WIDTH_M = 3.5  # ours: fill value where an edge has no measured knot
 IOU_RESOLUTION_M = 0.5      # ours: raster cell of the fit IoU
+PORT_GRID_M = 1.0           # ours: step of the candidate port distances (ports="region")
+PORT_MIN_M = 1.0            # ours: nearest candidate port to the node
+PORT_MAX_M = 30.0           # ours: farthest candidate port
+PORT_MAX_FRAC = 0.45        # ours: candidate port at most this fraction of the edge from the node
+PORT_WINDOW_M = 15.0        # ours: IoU window half size = farthest GT port + this
+PORT_RES_M = 0.5            # ours: raster cell of the port refinement IoU
+PORT_SWEEPS = 2             # ours: coordinate-ascent sweeps over a node's ports
+PORT_FITS = ("geometric", "region")
 
 
 @dataclass
@@ -254,9 +272,69 @@ def _fit_ports(model: HDMapModel, hd: HDMap, sd: SDMap, roads, xmatch, theta, me
     return n_ok
 
 
+def _port_candidate(model: HDMapModel, theta: np.ndarray, p, d: float) -> list[float]:
+    """(d, a, r, l) of a port line at distance ``d``: perpendicular, ends on the fitted road boundaries."""
+    ek, fr = model.edges[p.edge], model.frames[p.edge]
+    s = d if p.end == 0 else fr.length - d
+    rb, lb = float(np.interp(s, ek.s, theta[ek.rb])), float(np.interp(s, ek.s, theta[ek.lb]))
+    r, l = (-rb, lb) if p.end == 0 else (lb, -rb)
+    return [d, 0.0, max(r, 0.0), max(l, 0.0)]
+
+
+def _window_iou(model: HDMapModel, theta: np.ndarray, gt: np.ndarray, centre: np.ndarray, half: float) -> float:
+    """Road-region IoU of the model at ``theta`` against ``gt``, the square window of half size
+    ``half`` around ``centre`` (raster ``PORT_RES_M``, axis-aligned)."""
+    lo, hi = centre - half - 1.0, centre + half + 1.0
+    rings = [r for r in render(model, theta).road_region()
+             if np.all(r.max(axis=0) >= lo) and np.all(r.min(axis=0) <= hi)]
+    est = fill_polygons(gt.shape, [world_to_pixel(r, centre, 0.0, gt.shape, PORT_RES_M) for r in rings])
+    union = np.count_nonzero(gt | est)
+    return float(np.count_nonzero(gt & est) / union) if union else 1.0
+
+
+def _refine_ports(model: HDMapModel, hd: HDMap, theta: np.ndarray, measured: np.ndarray) -> dict:
+    """Port distances whose rendering best matches the GT around each intersection (module doc)."""
+    labeller = LabelRasterizer(hd)
+    gains = []
+    for node, order in model.intersections.items():
+        ports = [model.ports[i] for i in order if measured[model.ports[i].params[0]]]
+        if not ports:
+            continue
+        centre = np.asarray(model.sd.nodes[node].xy, float)
+        half = max(theta[p.params[0]] for p in ports) + PORT_WINDOW_M
+        n = int(np.ceil(2 * half / PORT_RES_M))
+        shape = (n, n)
+        gt = labeller.labels(centre, 0.0, shape, PORT_RES_M) != BACKGROUND
+
+        def iou(th, gt=gt, centre=centre, half=half) -> float:
+            return _window_iou(model, th, gt, centre, half)
+
+        best = start = iou(theta)
+        for _ in range(PORT_SWEEPS):
+            changed = False
+            for p in ports:
+                idx = list(p.params)
+                keep = theta[idx].copy()
+                d_max = min(PORT_MAX_M, PORT_MAX_FRAC * model.frames[p.edge].length)
+                for d in np.arange(PORT_MIN_M, d_max + 1e-9, PORT_GRID_M):
+                    theta[idx] = _port_candidate(model, theta, p, float(d))
+                    v = iou(theta)
+                    if v > best + 1e-9:
+                        best, keep, changed = v, theta[idx].copy(), True
+                theta[idx] = keep
+            if not changed:
+                break
+        gains.append(best - start)
+    return {"port_refine_nodes": len(gains), "port_refine_iou_gain_mean": float(np.mean(gains)) if gains else 0.0}
+
+
 def fit_hd_map(hd: HDMap, sd: SDMap, knot_dist: float = KNOT_DIST_M, iou_resolution_m: float = IOU_RESOLUTION_M,
-               name: str = "") -> FitResult:
-    """The model of ``sd`` whose parameters best reproduce ``hd`` (module doc), with its road-region IoU."""
+               name: str = "", ports: str = "geometric") -> FitResult:
+    """The model of ``sd`` whose parameters best reproduce ``hd`` (module doc), with its road-region IoU.
+
+    ``ports``: "geometric" (the GT road ends) or "region" (refined for the rendered region, module doc)."""
+    if ports not in PORT_FITS:
+        raise ValueError(f"fit_hd_map: ports={ports!r}; expected one of {PORT_FITS}")
     model = HDMapModel(sd, knot_dist)
     theta = np.zeros(model.n_params)
     measured = np.zeros(model.n_params, bool)
@@ -265,13 +343,14 @@ def fit_hd_map(hd: HDMap, sd: SDMap, knot_dist: float = KNOT_DIST_M, iou_resolut
     _fit_knots(model, hd, roads, theta, measured)
     _fill_knots(model, theta, measured)
     n_ports = _fit_ports(model, hd, sd, roads, xmatch, theta, measured)
+    refine = _refine_ports(model, hd, theta, measured) if ports == "region" else {}
     model = model.copy_values(theta, np.zeros(model.n_params))
     iou = road_region_iou(hd, render(model), iou_resolution_m) if iou_resolution_m else float("nan")
     knots = model.groups_union((0, 1))
     stats = {"params": model.n_params, "measured": int(measured.sum()),
              "knot_boundaries_measured": float(measured[knots].mean()) if knots.size else 0.0,
              "lane_lines_measured": float(measured[model.groups["line"]].mean()) if model.groups["line"].size else 0.0,
-             "ports": len(model.ports), "ports_measured": n_ports, "intersections_matched": len(xmatch)}
+             "ports": len(model.ports), "ports_measured": n_ports, "intersections_matched": len(xmatch), "port_fit": ports, **refine}
     return FitResult(model, measured, iou, name or hd.name or hd.source, stats)
 
 

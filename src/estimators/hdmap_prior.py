@@ -22,11 +22,13 @@ once without gross outliers (``TRIM_SIGMA``, ours); the variance keeps every res
 Online: ``prior.model_for(sd)`` builds the HD map model of any SD map with these means and
 variances and a list of warnings: an SD edge with no lane count gets the prior's default count
 (the training maps' most common one, for one-way or two-way edges), a degree never seen in
-training takes the nearest seen degree's values.
+training takes the nearest seen degree's values; a port distance beyond ``PORT_MAX_FRAC`` of its
+edge (two ports that would pass each other on a short edge, so the road would vanish) is clipped
+to it.
 
 File: JSON (``save`` / ``load``), ``format`` "maplite_prior", ``version`` 1, the knot distance,
 the default lane counts, per type the feature, grouping and per group {mean: [a, b],
-var: [v0, v1], n}, and the fit's provenance (maps, perturbation, seeds, fit IoU per map).
+var: [v0, v1], n}, and the fit's provenance (maps, perturbation, seeds, port fit, fit IoU per map).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ import numpy as np
 from scipy.optimize import nnls
 
 from src.data.maps.sd_map import SDMap
+from src.estimators.hdmap_fit import PORT_MAX_FRAC
 from src.estimators.hdmap_model import TYPES, HDMapModel, lane_count_known
 
 FORMAT, VERSION = "maplite_prior", 1
@@ -156,7 +159,22 @@ class MapLitePrior:
                     warnings.append(f"{name}: intersection degree {D} (SD nodes {nodes}) never seen in training; "
                                     f"using degree {near}")
                 mean[sel], var[sel] = reg.predict(model.feature[sel])
+        self._unfold_ports(model, mean)   # part of the prior's definition (module doc), not a fallback
         return model.copy_values(mean, var), warnings
+
+    @staticmethod
+    def _unfold_ports(model: HDMapModel, mean: np.ndarray) -> list[int]:
+        """Clip each prior port distance to ``PORT_MAX_FRAC`` of its edge (the fit's own bound), so
+        that two ports of one edge never pass each other and the road keeps its extent; returns
+        the edges changed."""
+        out = []
+        for eid, ek in model.edges.items():
+            idx = [model.ports[p].params[0] for p in ek.ports if p >= 0]
+            cap = PORT_MAX_FRAC * model.frames[eid].length
+            if idx and mean[idx].max() > cap:
+                mean[idx] = np.minimum(mean[idx], cap)
+                out.append(eid)
+        return out
 
     # ---- file ------------------------------------------------------------------------------
     def to_json(self) -> dict:
@@ -288,10 +306,11 @@ def fit_prior(fits, provenance: dict | None = None) -> MapLitePrior:
 
 def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_dist: float = 5.0,
                          perturb_m: float = 8.0, correlation_length_m: float = 50.0, seeds=(0,),
-                         report: dict[str, list[str]] | None = None, iou_resolution_m: float = 0.5) -> dict:
+                         report: dict[str, list[str]] | None = None, iou_resolution_m: float = 0.5,
+                         port_fit: str = "geometric") -> dict:
     """Fit the prior on the ``train`` maps (each SD-derived with every seed), save it to ``out``;
     fit (for information only, never regressed) the maps of ``report`` ({split: [map, ...]}) too.
-    Returns a summary for the caller to print."""
+    ``port_fit``: hdmap_fit.fit_hd_map's ``ports``. Returns a summary for the caller to print."""
     from src.data.maps.hd_loader import load_hd_map
     from src.data.maps.hd_to_sd import derive_sd_map
     from src.estimators.hdmap_fit import fit_hd_map
@@ -307,13 +326,13 @@ def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_
         hd = load_hd_map(maps[name])
         for seed in seeds:
             sd = derive_sd_map(hd, perturb_m, correlation_length_m, seed=int(seed))
-            fit = fit_hd_map(hd, sd, knot_dist, iou_resolution_m, name=name)
+            fit = fit_hd_map(hd, sd, knot_dist, iou_resolution_m, name=name, ports=port_fit if name in train else "geometric")
             ious.setdefault(name, []).append(round(fit.iou, 4))
             if name in train:
                 fits.append(fit)
     provenance = {"train_maps": {m: str(maps[m]) for m in train}, "perturb_m": perturb_m,
                   "correlation_length_m": correlation_length_m, "seeds": [int(s) for s in seeds],
-                  "fit_iou": {m: ious[m] for m in train}, "iou_resolution_m": iou_resolution_m,
+                  "fit_iou": {m: ious[m] for m in train}, "iou_resolution_m": iou_resolution_m, "port_fit": port_fit,
                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     prior = fit_prior(fits, provenance)
     path = prior.save(out)

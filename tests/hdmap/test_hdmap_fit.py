@@ -113,3 +113,28 @@ def test_fit_is_frame_invariant(straight_road, crossroads):
     a = fit_hd_map(straight_road, sd2, iou_resolution_m=0)
     b = fit_hd_map(straight_road.transformed(R, [x, y]), sd2.transformed(x, y, yaw), iou_resolution_m=0)
     np.testing.assert_allclose(a.theta, b.theta, atol=1e-6)
+
+
+def test_region_port_fit_pulls_the_ports_to_the_kerb_corners(crossroads):
+    """The crossroads' GT junction is a plus (the straight-through lanes): the chords between GT road
+    ends (10 m out) cut across its corners; the region fit moves each port to the corner of the
+    crossing road (3.5 m out; the 1 m grid and the 0.5 m refinement raster leave 4-6 m) and
+    recovers the plus almost exactly."""
+    sd = exact_crossroads_sd()
+    geo = fit_hd_map(crossroads, sd, iou_resolution_m=0.1)
+    reg = fit_hd_map(crossroads, sd, iou_resolution_m=0.1, ports="region")
+    assert reg.stats["port_fit"] == "region" and reg.stats["port_refine_nodes"] == 1
+    assert reg.iou > geo.iou + 0.03 and reg.iou > 0.98
+    for p in reg.model.ports:
+        d, a, r, l = reg.theta[list(p.params)]
+        assert 3.0 <= d <= 6.0 < ARM_R0
+        assert a == pytest.approx(0.0, abs=1e-9)
+        assert r == pytest.approx(ARM_W, abs=0.05) and l == pytest.approx(ARM_W, abs=0.05)
+    # the knots are the geometric fit's: only ports move
+    knots = reg.model.groups_union((0, 1, 2))
+    np.testing.assert_allclose(reg.theta[knots], geo.theta[knots])
+
+
+def test_unknown_port_fit_is_an_error(straight_road):
+    with pytest.raises(ValueError, match="ports='best'"):
+        fit_hd_map(straight_road, derive_sd_map(straight_road, 0.0), ports="best")

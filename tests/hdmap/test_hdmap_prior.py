@@ -124,3 +124,29 @@ def test_save_load_roundtrip_and_bad_files(tmp_path):
     with pytest.raises(PriorFormatError, match="nothing.json: no such file"):
         MapLitePrior.load(tmp_path / "nothing.json")
     assert set(good["types"]) == set(TYPES)
+
+
+def test_prior_ports_on_a_short_edge_do_not_fold():
+    """Two 3-way nodes 12 m apart: the degree-3 prior (about 11 m per port) would put the two ports
+    of the short edge past each other, so the road between them would vanish; model_for clips them
+    to 0.45 of the edge (no warning: lane counts and degrees are known), leaving every other port
+    at the regression's value."""
+    from src.estimators.hdmap_render import render
+
+    prior = fit_prior(_synthetic_fits(n_maps=4))
+    nodes = {0: SDNode(0, np.zeros(2), "intersection"), 1: SDNode(1, np.array([12.0, 0.0]), "intersection")}
+    edges = [SDEdge(0, 0, 1, np.array([[0.0, 0.0], [12.0, 0.0]]), lanes_forward=1, lanes_backward=1)]
+    for k, (node, xy) in enumerate([(0, (-60.0, 0.0)), (0, (0.0, 60.0)), (1, (72.0, 0.0)), (1, (12.0, -60.0))]):
+        nodes[k + 2] = SDNode(k + 2, np.array(xy), "terminal")
+        edges.append(SDEdge(k + 1, node, k + 2, np.stack([nodes[node].xy, nodes[k + 2].xy]),
+                            lanes_forward=1, lanes_backward=1))
+    model, warnings = prior.model_for(SDMap(nodes, edges, source="short"))
+    assert warnings == []
+    short = [model.ports[p].params[0] for p in model.edges[0].ports]
+    np.testing.assert_allclose(model.mean[short], 0.45 * 12.0)
+    d = model.groups["port_d"]
+    others = np.setdiff1d(d, short)
+    mu3, _ = prior.types["port_d"].groups["3"].predict(model.feature[others])
+    assert mu3.min() > 0.45 * 12.0                    # the test's premise: the plain prior folds
+    np.testing.assert_allclose(model.mean[others], mu3)
+    assert 0 in render(model).road_edges
