@@ -1,13 +1,16 @@
 # MapLite stack tunables (src.runtime.maplite_stack.StackParams). Thesis values name their section;
 # "ours" marks values the thesis does not give.
 wheelbase: 2.7               # ours: Toyota Prius wheelbase (the thesis's car, 3.4)
-lookahead: 8.0               # 3.4.1: pure pursuit lookahead d = 8 m
+lookahead: 8.0               # 3.4.1: pure pursuit lookahead d = 8 m (at speed)
+min_lookahead: 4.0           # ours: lookahead at low speed (junction turns) ...
+lookahead_time: 1.0          # ours: ... d(v) = clip(lookahead_time v, min_lookahead, lookahead)
 max_steer: 0.55              # ours: Prius-like road-wheel limit (rad)
 alpha: 0.1                   # 5.5.2: speed law alpha
 recalculate_threshold: 8.0   # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
 goal_tolerance: 30.0         # ours: goals farther than this from the graph are rejected
 degraded_speed: 3.0          # ours: speed cap while coasting on odometry / off the segmented road
 turn_speed: 3.5              # ours: speed cap for left/right turns at intersections
+junction_stop: 8.0            # ours: a goal at an intersection node: stop this far before it (= lookahead)
 odom_timeout: 0.5            # ours: wheel-speed silence that counts as a dropout (s)
 diverged_slow_after: 5       # ours: failed registrations in a row before slowing down
 road_end_distance: 8.0       # ours: goal point nearer than this (= lookahead) and ...
@@ -53,7 +56,7 @@ var:                         # 3.3.5 variational planner
   goal_range: 22.0           # ours
   cell: 0.5                  # ours
   w_g: [1.0, 0.5]            # 3.3.5 W_g (ours: values)
-  w_q: [2.0, 0.2, 1.0]       # 3.3.5 W_q for J_d, J_l, J_kappa (ours: values)
+  w_q: [8.0, 0.2, 0.5]       # 3.3.5 W_q for J_d, J_l, J_kappa (ours: values; J_d heavy: a junction corner is not cut, issue 6)
   r_c: 2.0                   # ours: clearance that costs nothing in J_d
   n_ctrl: 6                  # ours: B-spline control points
   k: 24                      # 3.3.5 k spline samples (ours: value)

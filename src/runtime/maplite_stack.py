@@ -14,7 +14,9 @@ moves with odometry only), ``variational`` (off: pure pursuit follows the route 
 ``smart_replanning`` (off: A* on every map update).
 
 Mission: the FSM's INTERSECTION sub-task caps the speed for left/right turns (``turn_speed``);
-stopped within ``goal_radius`` of the goal ends the mission (no replan around the block).
+stopped within ``goal_radius`` of the goal ends the mission (no replan around the block); a goal
+at an intersection node is stopped at ``junction_stop`` before the node (out of the junction, so
+the next route's first turn has room).
 Latency (3.3.4, the 'no smart replanning' ablation of 3.4.4): perception and planning run as one
 serial pipeline. A scan's path reaches the controller ``perception_latency`` plus the route
 planner's cost later: ``full_replan_latency`` when A* ran (100 ms on the car), else
@@ -55,13 +57,16 @@ from src.runtime.variational_planner import VariationalParams, VariationalPlanne
 @dataclass
 class StackParams:
     wheelbase: float = 2.7             # Prius wheelbase (ours)
-    lookahead: float = 8.0             # 3.4.1 pure pursuit d = 8 m
+    lookahead: float = 8.0             # 3.4.1 pure pursuit d = 8 m (at speed)
+    min_lookahead: float = 4.0         # ours: lookahead at low speed (turns at junctions) ...
+    lookahead_time: float = 1.0        # ours: ... d(v) = clip(lookahead_time v, min_lookahead, lookahead); 0 = fixed d
     max_steer: float = 0.55            # ours: Prius-like steering limit (rad)
     alpha: float = 0.1                 # 5.5.2 alpha
     recalculate_threshold: float = 8.0 # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
     goal_tolerance: float = 30.0       # ours: goal farther than this from the graph is rejected
     degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
     turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
+    junction_stop: float = 8.0         # ours: a goal at an intersection node: stop this far before it (= lookahead)
     odom_timeout: float = 0.5          # ours: wheel-speed silence that counts as a dropout (s)
     diverged_slow_after: int = 5       # ours: consecutive failed registrations before slowing
     road_end_distance: float = 8.0     # ours: goal point nearer than this (= lookahead) and ...
@@ -120,8 +125,11 @@ class MapLiteStack:
         self.replanner = FastReplanner(self.graph, self.p.recalculate_threshold, self.p.goal_tolerance,
                                        smart=self.p.smart_replanning)
         self.mission = MissionFSM()
+        self._junctions = np.array([v.xy for v in sd_map.nodes.values() if v.kind == "intersection"]).reshape(-1, 2)
+        self._junction_ids = {n for n, v in sd_map.nodes.items() if v.kind == "intersection"}
         self.variational = VariationalPlanner(self.p.var)
-        self.pursuit = PurePursuit(self.p.wheelbase, self.p.lookahead, self.p.max_steer)
+        self.pursuit = PurePursuit(self.p.wheelbase, self.p.lookahead, self.p.max_steer,
+                                   self.p.min_lookahead, self.p.lookahead_time)
         self.speed = DynamicSpeedController(self.p.speed, self.pursuit)
         self.steer_pid = PID(*self.p.steer_pid, u_min=-self.p.max_steer_rate, u_max=self.p.max_steer_rate)
         self.speed_pid = PID(*self.p.speed_pid, u_min=-self.p.max_brake, u_max=self.p.max_accel)
@@ -244,7 +252,7 @@ class MapLiteStack:
         remaining = self.mission.remaining(route)
         # within goal_radius of the goal's point on the road (the route's end): stop here. Without
         # this a full replan after a small overshoot would send the car round the block.
-        at_goal = route is not None and np.linalg.norm(pose_map[:2] - route.points[-1]) < self.mission.goal_radius
+        at_goal = route is not None and np.linalg.norm(pose_map[:2] - self.mission.stop_point(route)) < self.mission.goal_radius
         if at_goal or (remaining is not None and remaining < self.mission.goal_radius):
             if abs(self.ekf.x[3]) < self.mission.stopped_speed:
                 self.mission.state = ARRIVED   # stopped at the goal: no replan around the block
@@ -255,14 +263,14 @@ class MapLiteStack:
         self.status["route"] = status
         if status in ("planned", "replanned"):
             self.mission.new_route()
+            self.mission.stop_offset = self._junction_stop(self.replanner.route)
         if route_odom is None:
             self.counts["no_route"] += 1
             self.mission.fail(status)
             self.route_odom = self.path_odom = None
             return
         self.route_odom = route_odom
-        self.mission.update(self.replanner.route, pose_map, float(self.ekf.x[3]),
-                            {n for n, v in self.map.nodes.items() if v.kind == "intersection"})
+        self.mission.update(self.replanner.route, pose_map, float(self.ekf.x[3]), self._junction_ids)
         self.off_road = bool(len(points)) and not self._own_cell_is_road(points, labels)
         ref_vehicle = to_frame(odom, route_odom)
         plan = None
@@ -290,6 +298,14 @@ class MapLiteStack:
             self._planned = True
         else:
             self.path_odom = route_odom
+
+    def _junction_stop(self, route) -> float:
+        """``junction_stop`` (at most the route's length) when the route ends at an intersection node, else 0."""
+        if route is None or not len(self._junctions) or len(route.points) < 2:
+            return 0.0
+        if np.min(np.linalg.norm(self._junctions - route.points[-1], axis=1)) > 1.0:
+            return 0.0
+        return float(min(self.p.junction_stop, route.length))
 
     def _road_ends(self, plan, ref_vehicle) -> bool:
         """The goal point is close although the reference goes on: no perceived road ahead."""
@@ -326,6 +342,7 @@ class MapLiteStack:
             self.delta_cmd, self.v_cmd = self.delta_cmd, 0.0
         else:
             local = to_frame(self.ekf.pose, path)
+            self.pursuit.set_speed(max(v_meas, 0.0))
             delta = self.pursuit.command(local)
             if delta is None:
                 self.v_cmd = 0.0

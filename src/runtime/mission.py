@@ -5,6 +5,12 @@ route's choice there (left / right / straight), and stop at the goal.
 
     WAIT_GOAL --set_goal--> DRIVE <--passed--> INTERSECTION
     DRIVE --remaining < goal_radius and stopped--> ARRIVED (then WAIT_GOAL on the next goal)
+
+``remaining`` is measured to the stop point: the route's end, or ``stop_offset`` before it when the
+goal lies in a junction (the stack sets it). A car that stops in the middle of a junction must
+start the next route with a turn from standstill inside it, which a car with a 4.4 m turning
+radius cannot make on 5-7 m roads (it sweeps over the corner); stopped before the junction it has
+the room a driver keeps at a stop line.
     any --no route (goal off the graph / unreachable)--> STOPPED (retried every tick, back to DRIVE)
 
 Progress along the route is the vehicle's projection onto it, searched in a window around the
@@ -36,6 +42,7 @@ def manoeuvre(route: Route, s_node: float, span: float = 10.0) -> str:
 class MissionFSM:
     intersection_radius: float = 12.0   # ours: distance to an intersection node that starts the sub-task
     goal_radius: float = 3.0            # ours
+    stop_offset: float = 0.0            # the car stops this far before the route's end (a goal in a junction)
     stopped_speed: float = 0.3          # ours
     state: str = WAIT_GOAL
     goal: np.ndarray | None = None
@@ -48,6 +55,7 @@ class MissionFSM:
     def set_goal(self, goal) -> None:
         self.goal = np.asarray(goal, dtype=float)
         self.state, self.progress, self.next_node, self.reason = DRIVE, 0.0, 0, ""
+        self.stop_offset = 0.0
 
     def new_route(self) -> None:
         """A (re)planned route starts at the vehicle: restart progress along it."""
@@ -66,7 +74,7 @@ class MissionFSM:
         if self.state == STOPPED:
             self.state, self.reason = DRIVE, ""
         self.progress, off = project_progress(route, np.asarray(pose_map[:2]), self.progress)
-        remaining = route.length - self.progress
+        remaining = route.length - self.progress - self.stop_offset
         # intersections passed: node_s behind the vehicle by more than the radius, the vehicle on
         # the route (a pose far off it, replanned on every scan, would pass nodes it never reached)
         # and not the node just counted (a replanned route can start before it)
@@ -88,4 +96,10 @@ class MissionFSM:
         return self.state
 
     def remaining(self, route: Route | None) -> float | None:
-        return None if route is None else float(route.length - self.progress)
+        """Distance left to where the car stops: the route's end less ``stop_offset``."""
+        return None if route is None else float(route.length - self.progress - self.stop_offset)
+
+    def stop_point(self, route: Route) -> np.ndarray:
+        """Where on ``route`` the car stops (map frame)."""
+        s = max(route.length - self.stop_offset, 0.0)
+        return np.array([np.interp(s, route.s, route.points[:, 0]), np.interp(s, route.s, route.points[:, 1])])

@@ -9,6 +9,12 @@ frame (REP-103: y left) and L the wheelbase,
 (the arc through the rear axle and the lookahead point has curvature 2 x / d^2). Paths are in the
 vehicle frame or given together with the vehicle pose. An empty or degenerate path returns None
 (the caller stops: nothing to follow).
+
+Speed-scheduled lookahead (ours): d(v) = clip(t_d v, d_min, d) with d = 8 m of 3.4.1 the value at
+speed. A fixed 8 m lookahead cuts a sharp junction corner by about d (1 - cos(phi / 2)) where the
+turn is phi: on a 90-110 degree turn at 5-7 m roads that is metres off the inner edge. At the
+turn speeds of a junction (3-4 m/s) the car is stable with half of it, and cuts half as much.
+With t_d = 0 the lookahead is the fixed d.
 """
 
 from __future__ import annotations
@@ -41,11 +47,26 @@ def steering_angle(lateral_offset: float, wheelbase: float, d: float) -> float:
     return float(np.arctan2(2.0 * lateral_offset * wheelbase, d * d))
 
 
+def scheduled_lookahead(v: float, d_max: float, d_min: float, t_d: float) -> float:
+    """d(v) = clip(t_d v, d_min, d_max); d_max when t_d <= 0."""
+    if t_d <= 0:
+        return float(d_max)
+    return float(np.clip(t_d * max(v, 0.0), min(d_min, d_max), d_max))
+
+
 class PurePursuit:
-    def __init__(self, wheelbase: float = 2.7, lookahead: float = 8.0, max_steer: float = 0.6):
+    def __init__(self, wheelbase: float = 2.7, lookahead: float = 8.0, max_steer: float = 0.6,
+                 min_lookahead: float = 8.0, lookahead_time: float = 0.0):
         self.L = wheelbase
         self.d = lookahead
+        self.d_max, self.d_min, self.t_d = lookahead, min_lookahead, lookahead_time
         self.max_steer = max_steer
+
+    def set_speed(self, v: float) -> float:
+        """Schedule the lookahead for speed v (used by ``command`` and the speed controller's forward
+        simulation); returns it."""
+        self.d = scheduled_lookahead(v, self.d_max, self.d_min, self.t_d)
+        return self.d
 
     def command(self, path_vehicle: np.ndarray) -> float | None:
         """Steering angle for a path in the vehicle frame; None if there is no usable path."""

@@ -4,6 +4,10 @@ The map becomes a directed graph (both directions unless one-way) with Euclidean
 (polyline lengths); A* with the straight-line heuristic finds the shortest route. A route starts
 and ends part-way along edges: the vehicle pose and the goal are projected onto the nearest edge,
 and only the direction that agrees with the vehicle heading is allowed at the start (no U-turns).
+Nor may the search leave its first node back along the start edge (or end on the start edge from
+that node): a car stopped just before a junction (at a goal there) would otherwise get a route
+that drives 3 m on and then U-turns back the way it came, which it cannot drive; it stops and
+crawls at the "road ends" rule until the goal times out.
 
 Algorithm 1 (``FastReplanner.step``): with no route, run A*; otherwise ``fast_update`` re-expresses
 the stored route with the newest registration (the path is kept in the map frame, so moving it is
@@ -127,8 +131,14 @@ class RoadGraph:
                               float(d[i]), tangent)
 
     # ---- A* ------------------------------------------------------------------------------
-    def astar(self, sources: dict[int, float], targets: dict[int, float]) -> tuple[list[int], float]:
-        """A* from several start nodes (with initial costs) to several goal nodes (with final costs)."""
+    def astar(self, sources: dict[int, float], targets: dict[int, float], banned: dict[int, int] | None = None,
+              target_edge: int | None = None) -> tuple[list[int], float]:
+        """A* from several start nodes (with initial costs) to several goal nodes (with final costs).
+
+        ``banned`` maps a source node to the edge the vehicle reaches it by (its start edge): that
+        edge may not be the first one taken, nor, as ``target_edge``, the last piece to a goal on it,
+        from that source. Either would be a U-turn at the first node, which the car cannot make."""
+        banned = banned or {}
         goal_xy = np.array([self.xy[n] for n in targets])
 
         def h(n):   # admissible: straight line to the nearest goal node
@@ -147,9 +157,12 @@ class RoadGraph:
             if n in closed:
                 continue
             closed.add(n)
-            if n in targets and c + targets[n] < best_total:
+            u_turn = parent[n] is None and n in banned
+            if n in targets and c + targets[n] < best_total and not (u_turn and banned[n] == target_edge):
                 best_total, best_node = c + targets[n], n
-            for m, w, _, _ in self.adj[n]:
+            for m, w, eid, _ in self.adj[n]:
+                if u_turn and eid == banned[n]:
+                    continue
                 cm = c + w
                 if cm < g.get(m, np.inf):
                     g[m] = cm
@@ -162,10 +175,10 @@ class RoadGraph:
             path.append(parent[path[-1]])
         return path[::-1], float(best_total)
 
-    def _edge_between(self, a: int, b: int) -> tuple[int, bool]:
+    def _edge_between(self, a: int, b: int, banned: int | None = None) -> tuple[int, bool]:
         best = None
         for m, w, eid, fwd in self.adj[a]:
-            if m == b and (best is None or w < best[0]):
+            if m == b and eid != banned and (best is None or w < best[0]):
                 best = (w, eid, fwd)
         return best[1], best[2]
 
@@ -196,14 +209,15 @@ class RoadGraph:
         if se.id == ge.id and ((allowed_fwd and gp.s >= sp.s) or (not allowed_fwd and gp.s <= sp.s)):
             return self._build([(se.id, allowed_fwd, sp.s, gp.s)], [])
         sources = {se.v: Ls - sp.s} if allowed_fwd else {se.u: sp.s}
+        banned = {n: se.id for n in sources}         # no U-turn at the first node (back along se)
         targets = {}
         targets[ge.u] = gp.s                           # arrive at u, drive forward to s
         if not ge.oneway:
             targets[ge.v] = min(targets.get(ge.v, np.inf), Lg - gp.s)
-        nodes, _ = self.astar(sources, targets)
+        nodes, _ = self.astar(sources, targets, banned, target_edge=ge.id)
         pieces = [(se.id, allowed_fwd, sp.s, Ls if allowed_fwd else 0.0)]
-        for a, b in zip(nodes[:-1], nodes[1:]):
-            eid, fwd = self._edge_between(a, b)
+        for k, (a, b) in enumerate(zip(nodes[:-1], nodes[1:])):
+            eid, fwd = self._edge_between(a, b, banned.get(a) if k == 0 else None)
             pieces.append((eid, fwd, 0.0 if fwd else self.lengths[eid], self.lengths[eid] if fwd else 0.0))
         fwd_goal = nodes[-1] == ge.u      # arrived at u: drive u -> goal; at v: drive v -> goal
         pieces.append((ge.id, fwd_goal, 0.0 if fwd_goal else Lg, gp.s))

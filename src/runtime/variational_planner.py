@@ -18,6 +18,10 @@ with scipy.optimize (L-BFGS-B), where over k samples q_i of the spline
 The thesis's roads are single-lane and the cost "prioritised driving down the centre"; a signed
 distance squared would instead be zero on the road edge, so J_d uses d_c(x) = max(d(x) + r_c, 0)
 (ours): zero for points at least r_c inside the road, quadratic towards and beyond its edge.
+W_q = (8, 0.2, 0.5) (ours) weighs J_d well above J_kappa: with (2, 0.2, 1) the spline traded
+clearance for curvature and cut sharp junction corners to within 0.1-0.3 m of the road's inner
+edge (issue 6's road departures); J_d is a mean over k samples, so a few samples near the corner
+weigh little unless W_q's first entry is large.
 
 Road free space (ours): road/off-road point counts are histogrammed on the grid and smoothed; a
 cell is road where the smoothed road count exceeds the off-road count. Only road components that
@@ -43,7 +47,7 @@ class VariationalParams:
     goal_range: float = 22.0       # ours: r_n at most this far
     cell: float = 0.5              # ours: local grid cell
     w_g: tuple = (1.0, 0.5)        # 3.3.5 W_g for [d, d_e] (ours: values not given)
-    w_q: tuple = (2.0, 0.2, 1.0)   # 3.3.5 W_q for [J_d, J_l, J_kappa] (ours)
+    w_q: tuple = (8.0, 0.2, 0.5)   # 3.3.5 W_q for [J_d, J_l, J_kappa] (ours; J_d heavy so a junction corner is not cut)
     r_c: float = 2.0               # ours: clearance from the road edge that costs nothing in J_d
     n_ctrl: int = 6                # ours: B-spline control points (first two and last fixed)
     k: int = 24                    # ours: spline samples in the costs

@@ -1,5 +1,7 @@
 """MapLite closed loop (thesis 3.4) on a small synthetic network, and the faults of issue 6."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -200,3 +202,35 @@ def test_random_destinations_skip_junctions_beyond_a_bridge():
                     WorldParams(max_displacement=2.0), seed=0)
     fallback = RandomGoalSampler(tree, min_distance=0.0)
     assert fallback.pool == "intersections" and tuple(fallback(rng, np.zeros(3))) == (100.0, 0.0)
+
+
+def test_goal_in_a_junction_is_stopped_before_it_and_the_next_turn_starts_from_there(scenario):
+    """A goal at intersection node 1: the car stops junction_stop (8 m) before it, not inside the
+    junction, then turns left into the cross street for the next goal without leaving the road."""
+    stack_stops = []
+    orig = MapLiteStack._junction_stop
+
+    def spy(self, route):
+        out = orig(self, route)
+        stack_stops.append(out)
+        return out
+
+    nodes = dict(scenario.map.nodes)
+    MapLiteStack._junction_stop = spy
+    try:
+        for n in (1, 4):                            # the degree-3 nodes (make_map marks all 'joint')
+            scenario.map.nodes[n] = dataclasses.replace(nodes[n], kind="intersection")
+        start = np.array([*(np.array([90.0, 0.0]) + scenario.roads.field(np.array([[90.0, 0.0]]))[0]), 0.0])
+        log = drive(scenario, start, [np.array([150.0, 0.0]), np.array([150.0, 90.0])],
+                    params=StackParams(**FAST), sim=SimParams(goal_timeout=60.0), seed=5, max_time=80.0)
+    finally:
+        MapLiteStack._junction_stop = orig
+        scenario.map.nodes.update(nodes)
+    assert log.goals_reached == 2 and log.goals_failed == 0 and not log.interventions
+    assert stack_stops[0] == 8.0 and stack_stops[-1] == 0.0     # goal 1 in a junction, goal 2 mid-edge
+    # where it stopped for goal 1: about 8 m short of node 1 along the road (map-frame x ~ 142)
+    T = np.array(log.true_xy)
+    t = np.array(log.t)
+    sd_x = T[:, 0] - scenario.roads.field(T)[:, 0]
+    first_stop = np.flatnonzero((np.linalg.norm(np.diff(T, axis=0), axis=1) < 1e-3) & (sd_x[1:] > 100))[0]
+    assert 138.0 < sd_x[first_stop] < 147.5 and t[first_stop] < 30.0

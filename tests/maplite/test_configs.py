@@ -10,6 +10,7 @@ from omegaconf import OmegaConf
 
 from src.runtime.maplite_stack import StackParams
 from src.runtime.speed_control import SpeedLimits
+from src.runtime.variational_planner import VariationalParams
 from tests.maplite.conftest import REAL
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -25,7 +26,7 @@ def test_stack_yaml_holds_thesis_defaults():
     stack = OmegaConf.to_container(OmegaConf.load(CONFIGS / "maplite" / "stack.yaml"))
     p = StackParams.from_dict(stack)
     assert p.lookahead == 8.0 and p.alpha == 0.1                         # 3.4.1, 5.5.2
-    assert p.reg.r_w == 3.0 and p.var.w_q == (2.0, 0.2, 1.0)
+    assert p.reg.r_w == 3.0 and p.var.w_q == VariationalParams().w_q == (8.0, 0.2, 0.5)
     assert isinstance(p.speed, SpeedLimits) and p.speed.v_max == 8.0
 
 

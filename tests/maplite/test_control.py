@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from src.runtime.pid import PID
-from src.runtime.pure_pursuit import PurePursuit, lookahead_point, steering_angle
+from src.runtime.pure_pursuit import PurePursuit, lookahead_point, scheduled_lookahead, steering_angle
 from src.runtime.speed_control import (
     DynamicSpeedController,
     SpeedLimits,
@@ -30,6 +30,22 @@ def test_pure_pursuit_equation_and_lookahead():
     assert pp.command(np.zeros((1, 2))) is None
     # path to the right of the car -> negative (right) steering
     assert pp.command(straight + [0.0, -2.0]) < 0
+
+
+def test_speed_scheduled_lookahead_cuts_a_corner_less():
+    assert scheduled_lookahead(8.0, 8.0, 4.0, 1.0) == 8.0 and scheduled_lookahead(12.0, 8.0, 4.0, 1.0) == 8.0
+    assert scheduled_lookahead(5.0, 8.0, 4.0, 1.0) == pytest.approx(5.0)
+    assert scheduled_lookahead(1.0, 8.0, 4.0, 1.0) == 4.0 and scheduled_lookahead(1.0, 8.0, 4.0, 0.0) == 8.0
+    pp = PurePursuit(2.7, 8.0, 0.55, min_lookahead=4.0, lookahead_time=1.0)
+    assert pp.set_speed(3.0) == 4.0 and pp.d == 4.0
+    # a 90-degree left corner 6 m ahead: with d = 8 the lookahead point is already 2 m into the
+    # side road (atan(2 * 2 * 2.7 / 64)); with d = 4 it is still on the straight ahead (no cutting)
+    corner = np.vstack([np.stack([np.arange(0, 6.5, 0.5), np.zeros(13)], 1),
+                        np.stack([np.full(20, 6.0), np.arange(0.5, 10.5, 0.5)], 1)])
+    assert pp.command(corner) == pytest.approx(0.0)
+    pp.set_speed(8.0)
+    x, y = 6.0, np.sqrt(64 - 36)
+    assert pp.command(corner) == pytest.approx(np.arctan(2 * y * 2.7 / 64), rel=1e-6)
 
 
 def test_speed_law():

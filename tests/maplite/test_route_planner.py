@@ -43,6 +43,22 @@ def test_plan_from_mid_edge_pose_respects_heading(grid_map):
     assert r.nodes == [0, 3, 6]
 
 
+def test_no_u_turn_at_the_first_node(grid_map):
+    """A car 3 m before node 1 heading east (stopped at a goal there) must not plan back along
+    the edge it came by: a goal behind it on that edge or at node 0 is reached round the block."""
+    g = RoadGraph(grid_map)
+    r = g.plan([97.0, 0.0], 0.0, [50.0, 0.0])            # behind, same edge: 1 -> 4 -> 3 -> 0 -> x = 50
+    assert r.length == pytest.approx(3 + 300 + 50, abs=1e-6) and r.nodes == [1, 4, 3, 0]
+    r = g.plan([97.0, 0.0], 0.0, [0.0, 0.0])             # node 0 behind: round the block, not 3 + 100
+    assert r.length == pytest.approx(3 + 300, abs=1e-6)
+    r = g.plan([97.0, 0.0], 0.0, [200.0, 0.0])           # ahead: unchanged
+    assert r.length == pytest.approx(103.0, abs=1e-6) and r.nodes == [1]
+    # a dead end at the first node leaves no route that the car can drive: RouteError, not a U-turn
+    m = make_map({0: (0.0, 0.0), 1: (100.0, 0.0)}, [(0, 1)])
+    with pytest.raises(RouteError, match="unreachable"):
+        RoadGraph(m).plan([90.0, 0.0], 0.0, [20.0, 0.0])
+
+
 def test_oneway_is_respected():
     m = make_map({0: (0, 0), 1: (100, 0), 2: (100, 100), 3: (0, 100)}, [(0, 1), (1, 2), (2, 3), (3, 0)], oneway={0})
     g = RoadGraph(m)
@@ -99,6 +115,16 @@ def test_mission_fsm_sequence(grid_map):
     assert [n for n, _ in fsm.traversals] == [1, 2, 5]
     assert dict(fsm.traversals)[2] == "left" and dict(fsm.traversals)[1] == "straight"
     assert fsm.update(route, route.points[-1], 0.0, inter) == ARRIVED
+    # a goal in a junction: stop_offset before the route's end is where the car stops and arrives
+    fsm3 = MissionFSM()
+    fsm3.set_goal([200.0, 150.0])
+    fsm3.stop_offset = 8.0
+    assert fsm3.stop_point(route) == pytest.approx([200.0, 142.0])
+    stop = fsm3.stop_point(route)
+    fsm3.progress = route.length - 20.0          # driven most of the way (progress is searched near the last)
+    assert fsm3.update(route, stop, 0.0, inter) == ARRIVED and fsm3.remaining(route) == pytest.approx(0.0, abs=1e-6)
+    fsm3.set_goal([200.0, 150.0])
+    assert fsm3.stop_offset == 0.0
     fsm2 = MissionFSM()
     fsm2.set_goal([0.0, 0.0])
     fsm2.fail("no_route")
@@ -117,12 +143,12 @@ def test_route_records_the_edge_under_each_point(grid_map):
 
 def test_full_replan_starts_on_the_route_edge_not_a_side_road(grid_map):
     """Just past intersection 1 with a registration that puts the car 5 m left and 0.3 rad off:
-    projecting afresh snaps onto the side road 1-4 (a 245 m detour); the full replan instead starts
+    projecting afresh snaps onto the side road 1-4 (a 345 m detour: 4, 5, 2, back to x = 150); the full replan instead starts
     from the route's own edge at the vehicle's progress (49 m to the goal)."""
     g = RoadGraph(grid_map)
     goal = np.array([150.0, 0.0])
     noisy = np.array([101.0, 5.0, 0.3])
-    assert g.plan(noisy[:2], noisy[2], goal).length == pytest.approx(245.0)   # the old rule: 4, 5, 2, back
+    assert g.plan(noisy[:2], noisy[2], goal).length == pytest.approx(345.0)   # the old rule: 4, 5, 2, back
     rp = FastReplanner(g, smart=False)
     rp.step(goal, np.array([60.0, 0.0, 0.0]), np.zeros(3))
     _, status = rp.step(goal, noisy, np.zeros(3))
