@@ -15,6 +15,11 @@ oversample: null            # ours: {class: factor}: train frames whose labels c
                             # default model, {intersection: 3.0} (~63 % of drawn frames instead of ~46 %):
                             # overall 0.937, road 0.843, intersection 0.886, lane line 0.692 (default: 0.941 /
                             # 0.870 / 0.874 / 0.693): within the run-to-run swing, so off
+# more distinct train frames at the same steps: `python simulate.py world=bev world.root=data/bev_synth_more
+# world.sizes.default.drives.train=21` (562 train frames instead of 185, same val/heldout maps and seed; 11 CPU min),
+# then data.root=data/bev_synth_more. Held-out on the standard world's Starnberg, model.ema_decay 0.99 (raw weights in
+# brackets): 0.941 / 0.876 / 0.882 / 0.690 (0.943 / 0.852 / 0.915 / 0.674) vs the default's 0.939 / 0.860 / 0.875 /
+# 0.702: within the run-to-run swing and needs its own 0.5 GB world, so off
 val_batch_size: 2
 limit_val: 16               # ours: whole validation frames scored per epoch (null: all)
 limit_test: null            # null: every held-out frame

@@ -33,6 +33,15 @@ model:
                              # recall there 0.16 without Dice, 0.47-0.56 with it; painted cells 0.73 -> 0.85-0.89
   dice_class_weights: null   # ours: per-class factors on the Dice terms, aligned with dice_classes (null: all 1);
                               #   [1.5, 1.0]: 0.939 / 0.892 / 0.847 / 0.694 (more road, less intersection)
+  ema_decay: 0.99            # ours: EMA of the weights (per step) is what validation, the checkpoint's export and the
+                             # benchmark use (null = off: the last raw weights). Held-out, EMA vs the same run's raw weights:
+                             #   default: 0.939 / 0.860 / 0.875 / 0.702 (raw 0.932 / 0.920 / 0.763 / 0.685) (chosen)
+                             #   3x train drives (data.root=data/bev_synth_more, see configs/data/bev.yaml):
+                             #     0.941 / 0.876 / 0.882 / 0.690 (raw 0.943 / 0.852 / 0.915 / 0.674)
+                             #   3x train drives, data.crops_per_epoch=128 (12.8 CPU min):
+                             #     0.944 / 0.897 / 0.862 / 0.721 (raw 0.918 / 0.962 / 0.672 / 0.637)
+                             #   data.crops_per_epoch=128 (12.6 CPU min): 0.936 / 0.802 / 0.925 / 0.659 (raw 0.930 / 0.862 / 0.839 / 0.518)
+                             # EMA - raw over these 4 runs: intersection +0.09, lane line +0.06 (road -0.04); validation is smooth from epoch 4
   aux_weight: 0.4             # torchvision's aux loss weight (used when net.aux)
   example_shape: [128, 128]   # replaced by the dataset's grid at setup (the exported ONNX input H, W)
   torch_threads: 1            # ours: one intra-op thread per process on the shared 2-core CPU; null = torch default

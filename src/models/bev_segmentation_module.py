@@ -9,6 +9,11 @@ are one cell wide and ~1 % of the cells, so the per-cell cross-entropy barely re
 plus ``aux_weight`` x the FCN auxiliary head's loss when the network has one. AdamW with a cosine
 (or poly) schedule over the run's steps.
 
+``ema_decay`` (ours; null = off): an exponential moving average of the weights and BatchNorm
+statistics (``WeightEma``), updated after every optimiser step, is what validation, the test, the
+``forward`` graph (so the ONNX export and the benchmark) use; the raw weights keep training and
+both live in the checkpoint (``net.*``, ``ema_net.*``), so runs resume exactly.
+
 Validation/test log ``loss``, overall accuracy ``acc``, per-class accuracy ``acc_<class>`` (the
 row-normalised confusion diagonal: per-class recall, as in Fig. 4-5) and ``miou`` over valid cells.
 
@@ -21,6 +26,7 @@ training grid's H, W and returns class probabilities (B, 4, H, W).
 
 from __future__ import annotations
 
+import copy
 import math
 
 import lightning as L
@@ -74,13 +80,40 @@ def masked_cross_entropy(logits: torch.Tensor, y: torch.Tensor, weight: torch.Te
     return F.cross_entropy(logits, y, weight=weight, ignore_index=IGNORE_INDEX)
 
 
+class WeightEma:
+    """EMA of a network's state (float parameters and buffers; integer buffers copied) into a shadow
+    copy: shadow = decay x shadow + (1 - decay) x net after every step, the first step a plain copy.
+    No timm-style (1 + n) / (10 + n) warm-up cap: at our ~440 steps it would cut the window to the
+    last ~10 % of the steps whatever the decay; the initial weights keep decay^steps (0.99: ~1 %)."""
+
+    def __init__(self, decay: float):
+        if not 0.0 < float(decay) < 1.0:
+            raise ValueError(f"model.ema_decay: {decay!r}, expected null or a number in (0, 1)")
+        self.decay = float(decay)
+
+    def rate(self, n_updates: int) -> float:
+        return self.decay if n_updates > 0 else 0.0
+
+    @torch.no_grad()
+    def update(self, shadow: torch.nn.Module, net: torch.nn.Module, n_updates: int) -> None:
+        d = self.rate(n_updates)
+        src = net.state_dict()
+        for name, avg in shadow.state_dict().items():
+            cur = src[name].detach()
+            if avg.dtype.is_floating_point:
+                avg.mul_(d).add_(cur.to(avg.dtype), alpha=1.0 - d)
+            else:
+                avg.copy_(cur)
+
+
 class BevSegmentationModule(L.LightningModule):
     def __init__(self, name: str = "bev_deeplab", net: dict | None = None, lr: float = 1e-3,
                  weight_decay: float = 1e-4, schedule: str = "cosine", warmup_frac: float = 0.05,
                  epochs: int | None = None, class_weights: str | list | None = None,
                  class_weight_power: float = 0.5, aux_weight: float = 0.4, dice_weight: float = 0.0,
                  dice_classes: list | None = None, dice_class_weights: list | None = None,
-                 example_shape: tuple[int, int] = (128, 128), torch_threads: int | None = None):
+                 example_shape: tuple[int, int] = (128, 128), torch_threads: int | None = None,
+                 ema_decay: float | None = None):
         super().__init__()
         net, class_weights, example_shape = plain(net), plain(class_weights), plain(example_shape)
         dice_classes = plain(dice_classes) or ["lane_line"]
@@ -102,6 +135,11 @@ class BevSegmentationModule(L.LightningModule):
         self._dice_idx = [CLASSES.index(c) for c in dice_classes]
         self._dice_w = None if dice_class_weights is None else torch.tensor([float(w) for w in dice_class_weights])
         self.net = BevDeepLab(in_channels=len(CHANNELS), num_classes=len(CLASSES), **(net or {}))
+        self._ema = WeightEma(ema_decay) if ema_decay is not None else None
+        self.ema_net = None
+        if self._ema is not None:
+            self.ema_net = copy.deepcopy(self.net).requires_grad_(False)
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.register_buffer("norm_mean", torch.zeros(len(CHANNELS)))
         self.register_buffer("norm_std", torch.ones(len(CHANNELS)))
         self.register_buffer("class_weight", torch.ones(len(CLASSES)))
@@ -138,9 +176,13 @@ class BevSegmentationModule(L.LightningModule):
         return torch.zeros(1, len(CHANNELS), *self.grid_shape.tolist())
 
     # ---- network --------------------------------------------------------------------
+    def eval_net(self) -> torch.nn.Module:
+        """The weights that are scored and exported: the EMA copy when ``ema_decay`` is set."""
+        return self.ema_net if self.ema_net is not None else self.net
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalised (B, 6, H, W) -> class probabilities (B, 4, H, W) (the exported graph)."""
-        return torch.softmax(self.net(x), dim=1)
+        return torch.softmax(self.eval_net()(x), dim=1)
 
     def _loss(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         logits, aux = self.net(x, with_aux=True)
@@ -157,6 +199,11 @@ class BevSegmentationModule(L.LightningModule):
         self.log("train/loss", loss, prog_bar=True, batch_size=len(batch["x"]))
         return loss
 
+    def on_train_batch_end(self, outputs, batch, batch_idx) -> None:
+        if self._ema is not None:
+            self._ema.update(self.ema_net, self.net, int(self.ema_updates))
+            self.ema_updates += 1
+
     def on_train_epoch_end(self) -> None:
         # the model's own epoch budget (configs/trainer comes later in the defaults and sets max_epochs)
         if self.hparams.epochs and self.current_epoch + 1 >= self.hparams.epochs:
@@ -167,7 +214,7 @@ class BevSegmentationModule(L.LightningModule):
         self._counts = torch.zeros(len(CLASSES), len(CLASSES), dtype=torch.long)
 
     def _eval_step(self, stage: str, batch) -> None:
-        logits = self.net(batch["x"])
+        logits = self.eval_net()(batch["x"])
         loss = masked_cross_entropy(logits, batch["y"], self.class_weight)
         self.log(f"{stage}/loss", loss, batch_size=len(batch["x"]))
         self._counts += confusion(logits.argmax(1), batch["y"], len(CLASSES)).cpu()
@@ -206,7 +253,8 @@ class BevSegmentationModule(L.LightningModule):
         return max(total, 1)
 
     def configure_optimizers(self):
-        opt = torch.optim.AdamW(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+        params = [p for p in self.parameters() if p.requires_grad]  # not the EMA copy
+        opt = torch.optim.AdamW(params, lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
         if self.hparams.schedule == "constant":
             return opt
         total = self._total_steps() if self._trainer is not None else 1000

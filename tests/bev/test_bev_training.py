@@ -1,13 +1,14 @@
-"""BEV segmenter training options (thesis 4.3.2, ours): per-class Dice weights in the loss and
-class-weighted frame sampling in the datamodule, on tiny synthetic frames."""
+"""BEV segmenter training options (thesis 4.3.2, ours): per-class Dice weights in the loss,
+class-weighted frame sampling in the datamodule and the EMA of the weights, on tiny synthetic frames."""
 
+import lightning
 import numpy as np
 import pytest
 import torch
 
 from src.data.bev.datamodule import BevDataModule, SeededSampler, frame_weights
 from src.data.bev.frames import IGNORE_INDEX
-from src.models.bev_segmentation_module import BevSegmentationModule, masked_dice_loss
+from src.models.bev_segmentation_module import BevSegmentationModule, WeightEma, masked_dice_loss
 from tests.bev.synthetic_bev import normalised_batch, write_dataset
 
 TINY_NET = {"backbone": "resnet18", "head_channels": 8, "output_stride": 16, "atrous_rates": [2, 4, 6]}
@@ -70,3 +71,50 @@ def test_oversample_weights_frames_that_contain_the_class(tmp_path):
         frame_weights(dm.train_set.index, list(dm.dataset.classes), {"crossing": 2.0})
     with pytest.raises(ValueError, match="data.oversample"):
         BevDataModule(root=str(root), oversample={"intersection": 0})
+
+
+def test_weight_ema_known_answer_first_copy_and_integer_buffers():
+    ema = WeightEma(0.9)
+    assert ema.rate(0) == 0.0 and ema.rate(1) == ema.rate(1000) == pytest.approx(0.9)  # the first update copies
+    net, shadow = torch.nn.BatchNorm1d(2), torch.nn.BatchNorm1d(2)
+    with torch.no_grad():
+        net.weight.fill_(3.0)
+        shadow.weight.fill_(1.0)
+    net.num_batches_tracked.fill_(7)
+    ema.update(shadow, net, n_updates=1000)
+    np.testing.assert_allclose(shadow.weight.detach().numpy(), 0.9 * 1.0 + 0.1 * 3.0, rtol=1e-6)
+    assert int(shadow.num_batches_tracked) == 7  # integer buffers are copied, not averaged
+    with pytest.raises(ValueError, match="model.ema_decay"):
+        WeightEma(1.0)
+
+
+def test_ema_module_trains_raw_weights_scores_the_average_and_round_trips(tmp_path):
+    torch.manual_seed(0)
+    x, y = normalised_batch()
+    module = BevSegmentationModule(net=TINY_NET, lr=1e-2, schedule="constant", ema_decay=0.5)
+    assert BevSegmentationModule(net=TINY_NET).ema_net is None
+    opt = module.configure_optimizers()
+    assert all(p.requires_grad for g in opt.param_groups for p in g["params"])  # the EMA copy is not optimised
+    start = {k: v.clone() for k, v in module.ema_net.state_dict().items()}
+    module.train()
+    for step in range(2):
+        loss, _ = module._loss(x, y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        module.on_train_batch_end(None, None, step)
+    assert int(module.ema_updates) == 2
+    raw, avg = module.net.state_dict(), module.ema_net.state_dict()
+    name = "first_conv.weight" if "first_conv.weight" in raw else next(k for k, v in raw.items() if v.dim() == 4)
+    assert not torch.equal(raw[name], avg[name]) and not torch.equal(start[name], avg[name])
+    module.eval()
+    with torch.no_grad():
+        np.testing.assert_allclose(module(x).numpy(), torch.softmax(module.ema_net(x), 1).numpy(), rtol=1e-5)
+        assert not torch.allclose(module.ema_net(x), module.net(x))
+    path = tmp_path / "ema.ckpt"
+    torch.save({"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams),
+                "pytorch-lightning_version": lightning.__version__}, path)
+    loaded = BevSegmentationModule.load_from_checkpoint(str(path), map_location="cpu").eval()
+    with torch.no_grad():
+        np.testing.assert_allclose(loaded(x).numpy(), module(x).numpy(), rtol=1e-5, atol=1e-6)
+    assert int(loaded.ema_updates) == 2
