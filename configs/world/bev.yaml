@@ -22,7 +22,8 @@ split:                     # whole maps per split, so val / heldout places are n
   heldout: [DEU_Starnberg-1_1_T-1]
 sizes:
   default:
-    drives: {train: 7, val: 2, heldout: 2}      # ours: drives per map (each ~10-20 frames)
+    drives: {train: 7, val: 5, heldout: 5}      # ours: drives per map (each ~10-20 frames); 5 + 5 val/heldout
+                                                # traversals = the thesis's 10 validation sequences (4.4.1)
     frame: {grid_m: 51.2}                       # 256 x 256 at 0.2 m
   full:
     drives: {train: 40, val: 10, heldout: 10}   # ours; thesis 4.4.1 had 100 sequences at 10 Hz
