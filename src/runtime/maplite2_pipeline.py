@@ -6,8 +6,8 @@ accumulator (src.runtime.bev_projection). Per frame, ``step(pose, t)`` runs the 
   projection   the scans of the last ``accumulate_s`` seconds gridded in the vehicle frame at ``pose``
                (multi-resolution BEV: intensity, height, colour);
   sdt          the SDT input channel: distance from each cell to the SD map's centrelines at ``pose``
-               (``sd_distance_channel``, the same transform the BEV world trains the segmenter with,
-               src.sim.bev.sdt; a test checks they agree);
+               (``src.runtime.bev_sdt.sd_distance_channel``, the function the BEV world renders its
+               training frames with);
   segmenter    the ONNX BEV segmenter (src.runtime.bev_segmenter) -> labels and the valid mask; or,
                for the Oracle row, labels given to ``step`` (``labels=``) or by an ``oracle`` hook;
   dts          the occlusion-aware class distance transforms of road, intersection and lane line
@@ -41,7 +41,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from src.data.bev.frames import CHANNELS, IGNORE_INDEX
@@ -61,6 +60,7 @@ from src.estimators.hdmap_render import RenderedMap, render
 from src.estimators.occlusion_distance_transform import class_distance_transforms
 from src.runtime.bev_grid import BevGridSpec, pose_matrix
 from src.runtime.bev_projection import BevAccumulator
+from src.runtime.bev_sdt import sd_distance_channel
 
 STAGES = ("projection", "sdt", "segmenter", "dts", "estimator")
 STATUSES = ("updated", "estimate_kept", "no_data", "segmenter_failed", "no_labels", "bad_input", "error")
@@ -68,36 +68,6 @@ DT_CLASS_IDS = (1, 2, 3)     # road, intersection, lane line in src.data.bev.fra
 N_CLASSES = 4
 
 
-# ---- the SDT channel ----------------------------------------------------------------------------
-def sd_distance_channel(sd: SDMap, pose, spec: BevGridSpec, clip_m: float) -> np.ndarray:
-    """(H, W) float32 distance (m) from each finest cell centre to the SD centrelines, clipped at ``clip_m``,
-    the vehicle at ``pose`` = (x, y, yaw) in the SD map frame. Unsigned, 0 on a centreline, never NaN.
-
-    The centrelines are drawn (OpenCV, 1/4-cell fixed point) into the grid padded by the clip, so
-    that a line just outside the grid still counts, then distance-transformed (exact L2)."""
-    x, y, yaw = (float(v) for v in pose)
-    h, w = spec.shape
-    res = spec.resolution
-    pad = int(np.ceil(clip_m / res)) + 1
-    mask = np.full((h + 2 * pad, w + 2 * pad), 255, np.uint8)
-    c, s = np.cos(yaw), np.sin(yaw)
-    reach = np.hypot(max(spec.forward, spec.back), max(spec.left, spec.right)) + clip_m + 1.0
-    lines = []
-    for e in sd.edges:
-        p = np.asarray(e.polyline, float) - (x, y)
-        if np.min(np.hypot(p[:, 0], p[:, 1])) > reach + e.length:    # cheap reject: the edge cannot reach
-            continue
-        xv, yv = c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]     # map -> vehicle frame
-        col = (spec.left - yv) / res - 0.5 + pad                             # cell centres at integers
-        row = (spec.forward - xv) / res - 0.5 + pad
-        lines.append(np.round(np.stack([col, row], 1) * 4).astype(np.int32))
-    if lines:
-        cv2.polylines(mask, lines, False, 0, thickness=1, lineType=cv2.LINE_8, shift=2)
-    if (mask == 0).any():
-        dist = cv2.distanceTransform(mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * res
-    else:
-        dist = np.full(mask.shape, clip_m, np.float32)
-    return np.minimum(dist[pad:pad + h, pad:pad + w], clip_m).astype(np.float32)
 
 
 # ---- parameters ---------------------------------------------------------------------------------

@@ -184,7 +184,8 @@ def test_evaluate_hdmap_end_to_end(tmp_path):
     for row in ("raw_osm", "prior"):
         assert set(data[row]) == {"trace_accuracy", "iou"} and len(data[row]["iou"]) == 2
         assert 0.0 < data[row]["iou"][0] <= 1.0
-    assert len(data["sequences"]) == 2 and data["maps"]["FRA_Anglet-1_1_T-1"]["sequences"] == 2
+    drives = json.loads((BEV / "manifest.json").read_text())["generator"]["drives"]["val"]   # one sequence per drive
+    assert len(data["sequences"]) == drives and data["maps"]["FRA_Anglet-1_1_T-1"]["sequences"] == drives
     assert "FRA_Anglet-1_1_T-1" not in data["settings"]["prior_train_maps"]
     assert report["prior"] == data["prior"]
     assert (tmp_path / "hdmap_table.md").is_file() and (tmp_path / "hdmap_fig4_6.png").is_file()

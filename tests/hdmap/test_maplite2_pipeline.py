@@ -28,9 +28,8 @@ from src.runtime.maplite2_pipeline import (
     MapLite2Pipeline,
     PipelineParams,
     load_pipeline_params,
-    sd_distance_channel,
 )
-from src.sim.bev.sdt import sd_distance
+from src.runtime.bev_sdt import sd_distance_channel
 from tests.hdmap.conftest import ARM_R1, ROOT
 
 RES = 0.4
@@ -170,12 +169,8 @@ def test_onnx_segmenter_runs_end_to_end(scene, tiny_onnx):
 
 
 # ---- the SDT channel ------------------------------------------------------------------------------
-@pytest.mark.parametrize("spec", [BevGridSpec.square(51.2, (0.2, 0.4, 0.8)), BevGridSpec(20.0, 10.0, 12.0, 8.0, (0.4,))])
-def test_sdt_channel_equals_the_bev_worlds(scene, spec):
-    hd, sd, _prior, _rast = scene
-    for pose in ((0.0, 0.0, 0.0), (23.7, -1.75, 0.3), (-55.0, 8.0, 2.5), (300.0, 300.0, 1.0)):
-        np.testing.assert_array_equal(sd_distance_channel(sd, pose, spec, 20.0),
-                                      sd_distance(sd, *pose, spec, 20.0))
+def test_sdt_channel_known_answers(scene):
+    hd, _sd, _prior, _rast = scene
     # known answer: on the exact SD map's x arm at y = 3 m, the cells on the vehicle's row are 3 m off
     exact = derive_sd_map(hd, 0.0)
     d = sd_distance_channel(exact, (30.0, 3.0, 0.0), BevGridSpec.square(51.2, (0.2,)), 20.0)
