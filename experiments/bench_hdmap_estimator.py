@@ -39,9 +39,9 @@ import cv2
 import numpy as np
 
 from src.data.maps.hd_loader import load_hd_map
+from src.data.maps.hd_paths import intersection_traversal
 from src.data.maps.hd_raster import LabelRasterizer
 from src.data.maps.hd_to_sd import derive_sd_map
-from src.data.maps.sd_map import resample_polyline
 from src.estimators import hdmap_estimator
 from src.estimators.hdmap_estimator import CLASSES, HDMapEstimator
 from src.estimators.hdmap_fit import fit_hd_map
@@ -64,25 +64,7 @@ def oracle_dts(rast: LabelRasterizer, pose) -> dict:
 
 def drive_poses(hd, intersection_id: int, before_m=50.0, after_m=35.0, step_m=4.0) -> list[np.ndarray]:
     """Poses every ``step_m`` along a lane path through one intersection (as the estimator tests)."""
-    lane = hd.lanes[hd.intersections[intersection_id].lane_ids[0]]
-
-    def chain(key, reach):
-        out, length, cur = [], 0.0, lane.id
-        while length < reach and getattr(hd.lanes[cur], key):
-            cur = getattr(hd.lanes[cur], key)[0]
-            out.append(cur)
-            length += hd.lanes[cur].length
-        return out
-
-    ids = chain("predecessors", before_m)[::-1] + [lane.id] + chain("successors", after_m)
-    path = resample_polyline(np.concatenate([hd.lanes[i].centerline() for i in ids]), 1.0)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    poses = []
-    for q in np.arange(0.0, s[-1], step_m):
-        i = min(int(np.searchsorted(s, q)), len(path) - 2)
-        d = path[i + 1] - path[i]
-        poses.append(np.array([*path[i], np.arctan2(d[1], d[0])]))
-    return poses
+    return intersection_traversal(hd, intersection_id, before_m, after_m, step_m)[0]
 
 
 def timed_update(est: HDMapEstimator, dts, pose):

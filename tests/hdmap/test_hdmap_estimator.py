@@ -12,6 +12,7 @@ from scipy.optimize import OptimizeResult
 from scipy.spatial import cKDTree
 
 from src.data.maps.hd_loader import load_hd_map
+from src.data.maps.hd_paths import intersection_traversal
 from src.data.maps.hd_raster import (
     BACKGROUND,
     ROAD,
@@ -259,25 +260,7 @@ def test_a_diverging_optimisation_keeps_the_estimate(crossroads_estimator, monke
 # ---- a real map ---------------------------------------------------------------------------------
 def drive_through(hd, intersection_id, before_m=50.0, after_m=35.0, step_m=4.0):
     """Poses (x, y, yaw) every ``step_m`` along a lane path through one intersection, and the path."""
-    lane = hd.lanes[hd.intersections[intersection_id].lane_ids[0]]
-
-    def chain(key, reach):
-        out, length, cur = [], 0.0, lane.id
-        while length < reach and getattr(hd.lanes[cur], key):
-            cur = getattr(hd.lanes[cur], key)[0]
-            out.append(cur)
-            length += hd.lanes[cur].length
-        return out
-
-    ids = chain("predecessors", before_m)[::-1] + [lane.id] + chain("successors", after_m)
-    path = resample_polyline(np.concatenate([hd.lanes[i].centerline() for i in ids]), 1.0)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    poses = []
-    for q in np.arange(0.0, s[-1], step_m):
-        i = min(int(np.searchsorted(s, q)), len(path) - 2)
-        d = path[i + 1] - path[i]
-        poses.append(np.array([*path[i], np.arctan2(d[1], d[0])]))
-    return poses, path
+    return intersection_traversal(hd, intersection_id, before_m, after_m, step_m)
 
 
 def swath_iou(hd, model, path, half_width=15.0, res=0.5) -> float:

@@ -12,6 +12,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from src.data.maps.hd_loader import load_hd_map
+from src.data.maps.hd_paths import lane_path
 from src.data.maps.hd_to_sd import derive_sd_map
 from src.data.maps.lanelet2_reader import first_node_latlon
 from src.data.maps.sd_map import SDEdge, SDMap, SDNode, resample_polyline
@@ -154,21 +155,6 @@ def test_a_lane_gained_at_a_joint_is_routed(tmp_path, b_reversed):
 
 
 # ---- a real map ------------------------------------------------------------------------------
-def lane_path(hd, lane_id, before_m=50.0, after_m=35.0) -> np.ndarray:
-    """A GT drive through intersection lane ``lane_id``: its first predecessors / successors chained
-    ``before_m`` / ``after_m`` (as test_hdmap_estimator.drive_through), 1 m points."""
-    def chain(key, reach):
-        out, length, cur = [], 0.0, lane_id
-        while length < reach and getattr(hd.lanes[cur], key):
-            cur = getattr(hd.lanes[cur], key)[0]
-            out.append(cur)
-            length += hd.lanes[cur].length
-        return out
-
-    ids = chain("predecessors", before_m)[::-1] + [lane_id] + chain("successors", after_m)
-    return resample_polyline(np.concatenate([hd.lanes[i].centerline() for i in ids]), 1.0)
-
-
 def lanelets_at(lmap, xy, direction):
     """Lanelets of the export containing ``xy`` whose centre line there runs along ``direction``."""
     out = []
