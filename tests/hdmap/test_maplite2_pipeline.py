@@ -22,6 +22,7 @@ from src.estimators.hdmap_fit import fit_hd_map
 from src.estimators.hdmap_prior import fit_prior
 from src.estimators.hdmap_render import render
 from src.runtime.bev_grid import BevGridSpec
+from src.runtime.bev_sdt import sd_distance_channel
 from src.runtime.bev_segmenter import BevSegmentation
 from src.runtime.maplite2_pipeline import (
     STAGES,
@@ -29,7 +30,6 @@ from src.runtime.maplite2_pipeline import (
     PipelineParams,
     load_pipeline_params,
 )
-from src.runtime.bev_sdt import sd_distance_channel
 from tests.hdmap.conftest import ARM_R1, ROOT
 
 RES = 0.4
