@@ -106,6 +106,17 @@ def crossroads_case(repeats: int) -> dict:
     return repeat_update(prior, oracle_dts(LabelRasterizer(hd), pose), pose, repeats)
 
 
+def heldout_prior_and_maps():
+    """The MapLite prior fitted on the train maps (SD error 8 m, seed 0), the held-out HD map and its SD map."""
+    fits = []
+    for name, path in TRAIN.items():
+        hd = load_hd_map(path)
+        fits.append(fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=0), iou_resolution_m=0, name=name))
+    prior = fit_prior(fits, {"train": sorted(TRAIN)})
+    hd = load_hd_map(HELDOUT)
+    return prior, hd, derive_sd_map(hd, 8.0, seed=0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=15)
@@ -114,13 +125,8 @@ def main() -> None:
     cv2.setNumThreads(1)
     load_start = list(os.getloadavg())
 
-    fits = []
-    for name, path in TRAIN.items():
-        hd = load_hd_map(path)
-        fits.append(fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=0), iou_resolution_m=0, name=name))
-    prior = fit_prior(fits, {"train": sorted(TRAIN)})
-    hd = load_hd_map(HELDOUT)
-    model, _ = prior.model_for(derive_sd_map(hd, 8.0, seed=0))
+    prior, hd, sd = heldout_prior_and_maps()
+    model, _ = prior.model_for(sd)
     rast = LabelRasterizer(hd)
     poses = drive_poses(hd, INTERSECTION)
     frames = [oracle_dts(rast, p) for p in poses]

@@ -40,12 +40,13 @@ import cv2
 import numpy as np
 
 from experiments.bench_bev_projection import lidar_scan
-from experiments.bench_hdmap_estimator import HELDOUT, INTERSECTION, TRAIN, drive_poses
-from src.data.maps.hd_loader import load_hd_map
+from experiments.bench_hdmap_estimator import (
+    HELDOUT,
+    INTERSECTION,
+    drive_poses,
+    heldout_prior_and_maps,
+)
 from src.data.maps.hd_raster import LabelRasterizer
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_prior import fit_prior
 from src.runtime.maplite2_pipeline import MapLite2Pipeline, PipelineParams
 
 GOAL_S = 0.100                 # issue 7: estimator <= 100 ms; the pipeline against 10 Hz
@@ -82,13 +83,7 @@ def main() -> None:
     cv2.setNumThreads(1)
     load_start = list(os.getloadavg())
 
-    fits = []
-    for name, path in TRAIN.items():
-        hd = load_hd_map(path)
-        fits.append(fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=0), iou_resolution_m=0, name=name))
-    prior = fit_prior(fits, {"train": sorted(TRAIN)})
-    hd = load_hd_map(HELDOUT)
-    sd = derive_sd_map(hd, 8.0, seed=0)
+    prior, hd, sd = heldout_prior_and_maps()
     rast = LabelRasterizer(hd)
     params = PipelineParams()
     n_window = params.max_scans
