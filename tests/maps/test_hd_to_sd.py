@@ -120,9 +120,12 @@ def test_derived_sd_maps_are_usable_by_the_stack(hd_maps):
     dm = RoadDistanceMap(sd)
     assert dm.lookup(sd.edges[0].polyline[len(sd.edges[0].polyline) // 2]) <= 0.5
     g = RoadGraph(sd)
-    a, b = sd.edges[0].polyline[1], sd.edges[2].polyline[-2]
-    route = g.plan(a, float(np.arctan2(*(sd.edges[0].polyline[2] - a)[::-1])), b)
-    assert route is not None
+    # from edge 0 towards the junction (its u end; its v end is a terminal, and the planner makes
+    # no U-turns) onto edge 2, the next arm
+    assert sd.degree()[sd.edges[0].u] >= 3 and sd.edges[2].u == sd.edges[0].u
+    a, b = sd.edges[0].polyline[2], sd.edges[2].polyline[-2]
+    route = g.plan(a, float(np.arctan2(*(sd.edges[0].polyline[1] - a)[::-1])), b)
+    assert route is not None and route.length < sd.edges[0].length + sd.edges[2].length
 
 
 def test_t_junction_collapses_to_one_node(t_junction_lanes):
