@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from src.estimators.hdmap_model import PORT_TYPES, TYPES, HDMapModel
+from src.utils.json_files import check_header, read_json_file
 
 FORMAT, VERSION = "maplite_hdmap_posterior", 1
 COORD_DECIMALS = 3          # ours: mm; geometry keys of the same SD map agree far below this
@@ -158,12 +159,7 @@ def _validate(data, where: str) -> int:
     def bad(fld, got, want):
         return PosteriorFormatError(f"{where}: field '{fld}' is {got!r}; expected {want}")
 
-    if not isinstance(data, dict):
-        raise bad("<root>", type(data).__name__, "a JSON object")
-    if data.get("format") != FORMAT:
-        raise bad("format", data.get("format"), repr(FORMAT))
-    if data.get("version") != VERSION:
-        raise bad("version", data.get("version"), f"{VERSION} (files of another version are not read)")
+    check_header(data, where, FORMAT, VERSION, PosteriorFormatError, " (files of another version are not read)")
     for fld in ("sd_key", "edges", "nodes", "ports", "params", "mean", "var", "knot_dist", "epsg"):
         if fld not in data:
             raise bad(fld, None, "present (a file written by save_posterior)")
@@ -253,12 +249,5 @@ def apply_posterior(data: dict, prior_model: HDMapModel, where: str = "posterior
 def load_posterior(path, prior_model: HDMapModel) -> tuple[HDMapModel, ReuseReport]:
     """Read a posterior saved by ``save_posterior`` as the prior of the next traversal: the values of
     ``prior_model`` (e.g. ``MapLitePrior.model_for(sd)[0]``) replaced where the file applies."""
-    path = Path(path)
-    if not path.is_file():
-        raise PosteriorFormatError(f"{path}: no such file (expected an HD map posterior JSON written by "
-                                   "save_posterior)")
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise PosteriorFormatError(f"{path}: not JSON ({err}); expected an HD map posterior JSON") from None
+    data = read_json_file(path, PosteriorFormatError, "an HD map posterior JSON written by save_posterior")
     return apply_posterior(data, prior_model, str(path))

@@ -45,6 +45,7 @@ from scipy.optimize import nnls
 from src.data.maps.sd_map import SDMap
 from src.estimators.hdmap_fit import PORT_MAX_FRAC
 from src.estimators.hdmap_model import TYPES, HDMapModel, lane_count_known
+from src.utils.json_files import check_header, read_json_file
 
 FORMAT, VERSION = "maplite_prior", 1
 VAR_FLOOR = 1e-4            # ours: m^2 / rad^2; keeps every Gaussian proper
@@ -194,14 +195,8 @@ class MapLitePrior:
 
     @classmethod
     def load(cls, path) -> MapLitePrior:
-        path = Path(path)
-        if not path.is_file():
-            raise PriorFormatError(f"{path}: no such file (expected a MapLite prior JSON; "
-                                   "`python train.py model=maplite_prior` writes one)")
-        try:
-            data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise PriorFormatError(f"{path}: not JSON ({err}); expected a MapLite prior JSON") from None
+        data = read_json_file(path, PriorFormatError, "a MapLite prior JSON",
+                              "`python train.py model=maplite_prior` writes one")
         return cls.from_json(data, str(path))
 
     @classmethod
@@ -209,12 +204,7 @@ class MapLitePrior:
         def bad(fld, got, want):
             return PriorFormatError(f"{where}: field '{fld}' is {got!r}; expected {want}")
 
-        if not isinstance(data, dict):
-            raise bad("<root>", type(data).__name__, "a JSON object")
-        if data.get("format") != FORMAT:
-            raise bad("format", data.get("format"), repr(FORMAT))
-        if data.get("version") != VERSION:
-            raise bad("version", data.get("version"), VERSION)
+        check_header(data, where, FORMAT, VERSION, PriorFormatError)
         kd = data.get("knot_dist")
         if not isinstance(kd, (int, float)) or not kd > 0:
             raise bad("knot_dist", kd, "a positive number of metres")
