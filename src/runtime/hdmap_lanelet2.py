@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.cluster.hierarchy import DisjointSet
 
 from src.estimators.hdmap_model import TYPES, HDMapModel, HDModelError
 from src.estimators.hdmap_render import render
@@ -215,23 +216,16 @@ def intersection_groups(model: HDMapModel, skipped: set[int]) -> dict[int, list[
     """Ports to connect, per intersection: an edge with no extent (its two ports pass each other)
     joins the intersections at its ends into one, whose ports are theirs less that edge's, so
     routes still pass through the two (ours). Keyed by the group's smallest SD node id."""
-    parent = {n: n for n in model.intersections}
-
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
+    joined = DisjointSet(model.intersections)
     for eid in skipped:
         e = model.sd.edges[eid]
-        if e.u in parent and e.v in parent:
-            parent[find(e.u)] = find(e.v)
+        if e.u in joined and e.v in joined:
+            joined.merge(e.u, e.v)
     groups: dict[int, list[int]] = {}
     for node in sorted(model.intersections):
-        groups.setdefault(find(node), []).extend(
-            i for i in model.intersections[node] if model.ports[i].edge not in skipped)
-    return {min(n for n in parent if find(n) == root): ports for root, ports in groups.items()}
+        key = min(joined.subset(node))
+        groups.setdefault(key, []).extend(i for i in model.intersections[node] if model.ports[i].edge not in skipped)
+    return groups
 
 
 def _walk_order(model: HDMapModel, eid: int, node: int) -> tuple[list[int], int]:
