@@ -461,39 +461,27 @@ class HDMapEstimator:
         new_mean = mu.copy()
         rep = UpdateReport(True, int(n_in), "", 0.0, 0.0, n_knots=int(knots.size), n_ports=int(ports.size),
                            in_view=in_view)
-        like_k = like_p = None
-        if knots.size:
-            prob = _KnotProblem(self, sample, knots, k_fid, k_base, k_dir)
+        solved = []    # (indices, delta at the old mean, delta at the new mean) per problem
+        problems = (("knot", knots, lambda: _KnotProblem(self, sample, knots, k_fid, k_base, k_dir)),
+                    ("port", pidx, lambda: _PortProblem(self, sample, grid, ports, pidx)))
+        for name, idx, make in problems:
+            if not idx.size:
+                continue
+            prob = make()
             x, c_before, c_after, nit, nfev, why = prob.solve()
             if why:
-                return UpdateReport(False, int(n_in), f"knot update rejected: {why}; estimate unchanged",
-                                    c_before, c_after, n_knots=int(knots.size), n_ports=int(ports.size),
-                                    in_view=in_view)
-            new_mean[knots] = x
-            like_k = (prob.delta(mu[knots]), prob.delta(x))
-            rep.cost_before += c_before
-            rep.cost_after += c_after
-            rep.iterations += nit
-            rep.evaluations += nfev
-        if ports.size:
-            prob = _PortProblem(self, sample, grid, ports, pidx)
-            x, c_before, c_after, nit, nfev, why = prob.solve()
-            if why:
-                return UpdateReport(False, int(n_in), f"port update rejected: {why}; estimate unchanged",
+                return UpdateReport(False, int(n_in), f"{name} update rejected: {why}; estimate unchanged",
                                     rep.cost_before + c_before, rep.cost_after + c_after, n_knots=int(knots.size),
                                     n_ports=int(ports.size), in_view=in_view)
-            new_mean[pidx] = x
-            like_p = (prob.delta(mu[pidx]), prob.delta(x))
+            new_mean[idx] = x
+            solved.append((idx.ravel(), prob.delta(mu[idx]).ravel(), prob.delta(x).ravel()))
             rep.cost_before += c_before
             rep.cost_after += c_after
             rep.iterations += nit
             rep.evaluations += nfev
 
         # variances: shrink by the likelihood at the new mean (module doc)
-        idx = [a for a, b in ((knots, like_k), (pidx.ravel(), like_p)) if b is not None]
-        d_before = np.concatenate([b[0].ravel() for b in (like_k, like_p) if b is not None])
-        d_after = np.concatenate([b[1].ravel() for b in (like_k, like_p) if b is not None])
-        idx = np.concatenate(idx)
+        idx, d_before, d_after = (np.concatenate(parts) for parts in zip(*solved))
         L = np.clip(1.0 - d_after / p.delta_max, 0.0, 1.0)
         floor = np.where(self._is_angle[idx], p.var_floor_rad2, p.var_floor_m2)
         new_var = var.copy()
