@@ -25,3 +25,7 @@ model:
     iou_resolution_m: 0.5        # ours: raster cell of the fit IoU
     port_fit: geometric          # ours: ports at the GT road ends; "region": ports refined for the rendered
                                  # region (hdmap_fit doc; fit IoU up, val prior IoU 0.578 -> 0.570, so off)
+    corner_round: fit            # ours, beyond the thesis (which joins ports by straight lines, 4.4.3): the
+                                 # model's intersection-corner shape (hdmap_render: 0 = chords, 1 = circular
+                                 # arcs); "fit" = the value of corner_grid with the best training fit IoU
+    corner_grid: null            # null: src.estimators.hdmap_fit.CORNER_GRID

@@ -31,6 +31,11 @@ whichever gives the highest road-region IoU in a window around the node (``PORT_
 the farthest GT port, raster ``PORT_RES_M``); coordinate ascent over the node's ports,
 ``PORT_SWEEPS`` sweeps. Default ``ports="geometric"`` keeps the GT road ends (known-answer tests).
 
+Intersection corners (ours, beyond the thesis, whose model joins ports by straight lines, 4.4.3):
+``fit_corner_round`` picks the one model constant ``corner_round`` (src.estimators.hdmap_render:
+0 = chords, 1 = circular arcs tangent to both road boundaries) from ``CORNER_GRID`` that gives the
+highest mean road-region IoU over the given fits (the prior uses its training maps' fits).
+
 Unmeasured parameters get values interpolated along the edge from measured knots (else a
 nominal ``NOMINAL_LANE_WIDTH_M`` layout) so that the fitted map renders everywhere; ``measured``
 says which values the prior may learn from. Fit quality: road-region IoU of the rendered fit
@@ -69,6 +74,7 @@ PORT_WINDOW_M = 15.0        # ours: IoU window half size = farthest GT port + th
 PORT_RES_M = 0.5            # ours: raster cell of the port refinement IoU
 PORT_SWEEPS = 2             # ours: coordinate-ascent sweeps over a node's ports
 PORT_FITS = ("geometric", "region")
+CORNER_GRID = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 1.0, 1.25, 1.5)   # ours: candidate corner shapes
 
 
 @dataclass
@@ -354,15 +360,40 @@ def fit_hd_map(hd: HDMap, sd: SDMap, knot_dist: float = KNOT_DIST_M, iou_resolut
     return FitResult(model, measured, iou, name or hd.name or hd.source, stats)
 
 
+def _gt_region(hd: HDMap, resolution_m: float, bounds=None) -> tuple[np.ndarray, np.ndarray]:
+    """GT drivable cells (road, intersection, lane line) of ``hd`` over its bounds (or ``bounds``,
+    map frame) and the raster's centre."""
+    lo, hi = hd.bounds(2.0) if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
+    centre = 0.5 * (lo + hi)
+    shape = (int(np.ceil((hi[0] - lo[0]) / resolution_m)), int(np.ceil((hi[1] - lo[1]) / resolution_m)))
+    return LabelRasterizer(hd).labels(centre, 0.0, shape, resolution_m) != BACKGROUND, centre
+
+
+def _region_iou(gt: np.ndarray, centre: np.ndarray, resolution_m: float, rendered: RenderedMap) -> float:
+    est = fill_polygons(gt.shape, [world_to_pixel(p, centre, 0.0, gt.shape, resolution_m) for p in rendered.road_region()])
+    union = np.count_nonzero(gt | est)
+    return float(np.count_nonzero(gt & est) / union) if union else 1.0
+
+
 def road_region_iou(hd: HDMap, rendered: RenderedMap, resolution_m: float = IOU_RESOLUTION_M,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """IoU of the rendered road region (roads + intersections) against the GT drivable cells
     (road, intersection, lane line) of ``hd``, over the GT bounds (or ``bounds``, map frame)."""
-    lo, hi = hd.bounds(2.0) if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
-    centre = 0.5 * (lo + hi)
-    shape = (int(np.ceil((hi[0] - lo[0]) / resolution_m)), int(np.ceil((hi[1] - lo[1]) / resolution_m)))
-    gt = LabelRasterizer(hd).labels(centre, 0.0, shape, resolution_m) != BACKGROUND
-    pix = [world_to_pixel(p, centre, 0.0, shape, resolution_m) for p in rendered.road_region()]
-    est = fill_polygons(shape, pix)
-    union = np.count_nonzero(gt | est)
-    return float(np.count_nonzero(gt & est) / union) if union else 1.0
+    return _region_iou(*_gt_region(hd, resolution_m, bounds), resolution_m, rendered)
+
+
+def fit_corner_round(fits, grid=CORNER_GRID, resolution_m: float = IOU_RESOLUTION_M) -> tuple[float, dict[str, float]]:
+    """The corner shape k of ``grid`` with the highest mean road-region IoU over ``fits`` ((HDMap,
+    FitResult) pairs, each rendered at its fitted theta with corners k), and the mean IoU per k.
+    Ties go to the smaller k (0 = the thesis's chords)."""
+    fits = list(fits)
+    grid = sorted({float(k) for k in grid})
+    if not fits or not grid or grid[0] < 0:
+        raise ValueError(f"fit_corner_round: {len(fits)} fits, grid {grid}; expected fits and a grid of values >= 0")
+    ious = np.zeros((len(fits), len(grid)))
+    for i, (hd, f) in enumerate(fits):
+        gt, centre = _gt_region(hd, resolution_m)   # once per map, not per candidate
+        ious[i] = [_region_iou(gt, centre, resolution_m, render(f.model, corner_round=k)) for k in grid]
+    table = {f"{k:g}": float(v) for k, v in zip(grid, ious.mean(axis=0))}
+    best = max(grid, key=lambda k: (round(table[f"{k:g}"], 6), -k))
+    return best, table

@@ -30,6 +30,12 @@ the SD basemap by any SE(2) transform moves the rendered geometry and leaves The
 vectorised access it needs: index groups per type, the rendering X(theta) of knot parameters as
 base + theta * normal, and the port lines (src.estimators.hdmap_render).
 
+Intersection corners (ours, beyond the thesis, which joins ports by straight lines; 4.4.3 names
+that as a limit): ``corner_round`` k >= 0 is one model constant, not a parameter of Theta, that
+shapes every corner between consecutive ports (src.estimators.hdmap_render: 0 = the thesis's
+straight chords, the default; 1 = circular arcs tangent to both road boundaries). The MapLite prior
+fits it on the training maps and sets it (src.estimators.hdmap_prior); the estimator never moves it.
+
 Nominal lateral coordinates (features for the prior, src.estimators.hdmap_prior): a two-way road's
 SD line is its centre divider (derive_sd_map, OSM), so the right boundary lies ``lanes_forward``
 lanes to the right and line j at j + 1 - lanes_forward lanes; a one-way road's SD line is its
@@ -146,6 +152,18 @@ def nominal_layout(lanes_forward: int, lanes_backward: int) -> tuple[float, floa
     return float(f), float(b), np.arange(1, n, dtype=float) - f
 
 
+def check_corner_round(k) -> float:
+    """The corner shape k as a float >= 0, or an error naming the field and its expected form."""
+    try:
+        v = float(k)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not np.isfinite(v) or v < 0:
+        raise HDModelError(f"corner_round: {k!r}; expected a finite number >= 0 "
+                           "(0 = straight chords, 1 = circular arcs)")
+    return v
+
+
 def lane_count_known(lanes_forward, lanes_backward) -> bool:
     return (lanes_forward is not None and lanes_backward is not None and lanes_forward >= 1
             and lanes_backward >= 0)
@@ -156,14 +174,16 @@ class HDMapModel:
 
     ``lane_counts`` (edge id -> (forward, backward)) overrides the SD edges' counts; an edge whose
     count is unknown (None or no forward lane) and has no override is an error here (the prior's
-    ``model_for`` fills it with its default and says so).
+    ``model_for`` fills it with its default and says so). ``corner_round``: the intersection
+    corners' shape (module doc; 0 = straight chords).
     """
 
     def __init__(self, sd: SDMap, knot_dist: float = KNOT_DIST_M,
-                 lane_counts: dict[int, tuple[int, int]] | None = None):
+                 lane_counts: dict[int, tuple[int, int]] | None = None, corner_round: float = 0.0):
         if not np.isfinite(knot_dist) or knot_dist <= 0:
             raise HDModelError(f"knot_dist: {knot_dist}; expected a positive distance in metres")
         self.sd = sd
+        self.corner_round = check_corner_round(corner_round)
         self.knot_dist = float(knot_dist)
         self.degree = sd.degree()
         lane_counts = dict(lane_counts or {})
@@ -407,15 +427,17 @@ class HDMapModel:
         v = se2.to_frame(np.asarray(pose, float), self.anchors(theta))
         return (np.abs(v[:, 0]) <= hx - margin) & (np.abs(v[:, 1]) <= hy - margin)
 
-    def copy_values(self, mean, var=None) -> HDMapModel:
-        """A shallow copy sharing the structure, with its own mean / var arrays."""
+    def copy_values(self, mean, var=None, corner_round: float | None = None) -> HDMapModel:
+        """A shallow copy sharing the structure, with its own mean / var arrays (and corner shape)."""
         out = object.__new__(HDMapModel)
         out.__dict__.update(self.__dict__)
         out.mean = self.check_theta(mean, "mean").copy()
         out.var = self.var.copy() if var is None else self.check_theta(var, "var").copy()
+        if corner_round is not None:
+            out.corner_round = check_corner_round(corner_round)
         return out
 
     def transformed_basemap(self, x: float, y: float, yaw: float) -> HDMapModel:
         """The same Theta on the SD map moved by (x, y, yaw): the rendered geometry moves with it."""
-        out = HDMapModel(self.sd.transformed(x, y, yaw), self.knot_dist, self.lane_counts)
+        out = HDMapModel(self.sd.transformed(x, y, yaw), self.knot_dist, self.lane_counts, self.corner_round)
         return out.copy_values(self.mean, self.var)

@@ -26,9 +26,17 @@ training takes the nearest seen degree's values; a port distance beyond ``PORT_M
 edge (two ports that would pass each other on a short edge, so the road would vanish) is clipped
 to it.
 
+Intersection corners (ours, beyond the thesis): ``corner_round``, the one constant that shapes
+every corner of the model's intersections (src.estimators.hdmap_render; 0 = the thesis's straight
+chords, 1 = circular arcs), is not a parameter of Theta: ``fit_prior_from_files`` picks it from
+the training fits (src.estimators.hdmap_fit.fit_corner_round, highest fit IoU), or takes a given
+value; ``model_for`` sets it on every model.
+
 File: JSON (``save`` / ``load``), ``format`` "maplite_prior", ``version`` 1, the knot distance,
 the default lane counts, per type the feature, grouping and per group {mean: [a, b],
-var: [v0, v1], n}, and the fit's provenance (maps, perturbation, seeds, port fit, fit IoU per map).
+var: [v0, v1], n}, ``corner_round`` (optional: a file without it, written before it existed,
+reads as 0 = chords), and the fit's provenance (maps, perturbation, seeds, port fit, fit IoU per
+map, the corner fit's IoU per candidate).
 """
 
 from __future__ import annotations
@@ -44,7 +52,12 @@ from scipy.optimize import nnls
 
 from src.data.maps.sd_map import SDMap
 from src.estimators.hdmap_fit import PORT_MAX_FRAC
-from src.estimators.hdmap_model import TYPES, HDMapModel, lane_count_known
+from src.estimators.hdmap_model import (
+    TYPES,
+    HDMapModel,
+    check_corner_round,
+    lane_count_known,
+)
 from src.utils.json_files import check_header, read_json_file
 
 FORMAT, VERSION = "maplite_prior", 1
@@ -132,6 +145,7 @@ class MapLitePrior:
     types: dict[str, TypePrior]
     default_lanes: dict[str, tuple[int, int]]   # "oneway" / "twoway" -> (forward, backward)
     provenance: dict = field(default_factory=dict)
+    corner_round: float = 0.0                   # intersection-corner shape (module doc); 0 = chords
 
     # ---- building the prior model of an SD map --------------------------------------------
     def model_for(self, sd: SDMap) -> tuple[HDMapModel, list[str]]:
@@ -145,7 +159,7 @@ class MapLitePrior:
                 warnings.append(f"SD edge {e.id}: no lane count (lanes_forward={e.lanes_forward}, "
                                 f"lanes_backward={e.lanes_backward}); using the prior's {key} default "
                                 f"{counts[e.id][0]}+{counts[e.id][1]} lanes")
-        model = HDMapModel(sd, self.knot_dist, counts)
+        model = HDMapModel(sd, self.knot_dist, counts, self.corner_round)
         mean, var = np.zeros(model.n_params), np.ones(model.n_params)
         for name in TYPES:
             idx = model.groups[name]
@@ -181,6 +195,7 @@ class MapLitePrior:
     def to_json(self) -> dict:
         return {"format": FORMAT, "version": VERSION, "knot_dist": self.knot_dist,
                 "default_lanes": {k: list(v) for k, v in self.default_lanes.items()},
+                "corner_round": self.corner_round,
                 "types": {k: {"feature": t.feature, "by_degree": t.by_degree,
                               "groups": {g: r.to_json() for g, r in t.groups.items()}} for k, t in self.types.items()},
                 "provenance": self.provenance}
@@ -218,6 +233,9 @@ class MapLitePrior:
                     and lane_count_known(*v)):
                 raise bad(f"default_lanes.{k}", v, "[lanes_forward >= 1, lanes_backward >= 0]")
             default_lanes[k] = (v[0], v[1])
+        cr = data.get("corner_round", 0.0)
+        if isinstance(cr, bool) or not isinstance(cr, (int, float)) or not np.isfinite(cr) or cr < 0:
+            raise bad("corner_round", cr, "a finite number >= 0 (0 = straight corners), or no field")
         types_in = data.get("types")
         if not isinstance(types_in, dict):
             raise bad("types", types_in, f"an object with the types {list(TYPES)}")
@@ -246,7 +264,7 @@ class MapLitePrior:
                 groups[g] = Regression(tuple(map(float, r["mean"])), tuple(map(float, r["var"])),
                                        int(r.get("n", 0)), bool(r.get("pooled", False)))
             types[name] = TypePrior(str(t.get("feature", FEATURES[name])), bool(t.get("by_degree", False)), groups)
-        return cls(float(kd), types, default_lanes, dict(data.get("provenance", {})))
+        return cls(float(kd), types, default_lanes, dict(data.get("provenance", {})), float(cr))
 
     def summary(self) -> dict[str, dict[str, str]]:
         """Per type and group: 'mu = a + b x, sigma^2 = v0 + v1 x^2 (n samples)' with x the type's feature."""
@@ -258,8 +276,9 @@ class MapLitePrior:
         return out
 
 
-def fit_prior(fits, provenance: dict | None = None) -> MapLitePrior:
-    """Regress the MapLite prior from ``hdmap_fit.FitResult``s of the training maps (measured values only)."""
+def fit_prior(fits, provenance: dict | None = None, corner_round: float = 0.0) -> MapLitePrior:
+    """Regress the MapLite prior from ``hdmap_fit.FitResult``s of the training maps (measured values
+    only); ``corner_round``: the models' corner shape (module doc)."""
     fits = list(fits)
     if not fits:
         raise ValueError("fit_prior: no fitted maps; expected at least one FitResult of a training map")
@@ -291,19 +310,24 @@ def fit_prior(fits, provenance: dict | None = None) -> MapLitePrior:
     oneway = [c for c, _ in lanes.most_common() if c[1] == 0]
     twoway = [c for c, _ in lanes.most_common() if c[1] > 0]
     default = {"oneway": oneway[0] if oneway else (1, 0), "twoway": twoway[0] if twoway else (1, 1)}
-    return MapLitePrior(kd.pop(), types, default, dict(provenance or {}))
+    return MapLitePrior(kd.pop(), types, default, dict(provenance or {}), check_corner_round(corner_round))
 
 
 def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_dist: float = 5.0,
                          perturb_m: float = 8.0, correlation_length_m: float = 50.0, seeds=(0,),
                          report: dict[str, list[str]] | None = None, iou_resolution_m: float = 0.5,
-                         port_fit: str = "geometric") -> dict:
+                         port_fit: str = "geometric", corner_round="fit", corner_grid=None) -> dict:
     """Fit the prior on the ``train`` maps (each SD-derived with every seed), save it to ``out``;
     fit (for information only, never regressed) the maps of ``report`` ({split: [map, ...]}) too.
-    ``port_fit``: hdmap_fit.fit_hd_map's ``ports``. Returns a summary for the caller to print."""
+    ``port_fit``: hdmap_fit.fit_hd_map's ``ports``. ``corner_round``: "fit" (the value of
+    ``corner_grid``, default hdmap_fit.CORNER_GRID, with the best mean fit IoU over the training
+    fits) or a number (0 = the thesis's straight chords). Returns a summary for the caller to print."""
     from src.data.maps.hd_loader import load_hd_map
     from src.data.maps.hd_to_sd import derive_sd_map
-    from src.estimators.hdmap_fit import fit_hd_map
+    from src.estimators.hdmap_fit import CORNER_GRID, fit_corner_round, fit_hd_map
+
+    if corner_round != "fit":
+        corner_round = check_corner_round(corner_round)
 
     others = [m for names in (report or {}).values() for m in names if m not in train]
     unknown = [m for m in list(train) + others if m not in maps]
@@ -311,7 +335,7 @@ def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_
         raise ValueError(f"maps {unknown} are not in the maps table (known: {sorted(maps)})")
     t0 = time.process_time()
     ious: dict[str, list[float]] = {}
-    fits = []
+    fits, pairs = [], []
     for name in list(train) + others:
         hd = load_hd_map(maps[name])
         for seed in seeds:
@@ -320,14 +344,21 @@ def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_
             ious.setdefault(name, []).append(round(fit.iou, 4))
             if name in train:
                 fits.append(fit)
+                pairs.append((hd, fit))
     provenance = {"train_maps": {m: str(maps[m]) for m in train}, "perturb_m": perturb_m,
                   "correlation_length_m": correlation_length_m, "seeds": [int(s) for s in seeds],
                   "fit_iou": {m: ious[m] for m in train}, "iou_resolution_m": iou_resolution_m, "port_fit": port_fit,
                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    prior = fit_prior(fits, provenance)
+    if corner_round == "fit":
+        corner_round, table = fit_corner_round(pairs, CORNER_GRID if corner_grid is None else corner_grid,
+                                               iou_resolution_m)
+        provenance["corner_fit_iou"] = {k: round(v, 5) for k, v in table.items()}
+    provenance["corner_round"] = corner_round
+    prior = fit_prior(fits, provenance, corner_round)
     path = prior.save(out)
     by_split = {"train": {m: ious[m] for m in train}}
     for split, names in (report or {}).items():
         by_split[split] = {m: ious[m] for m in names}
     return {"path": str(path), "bytes": path.stat().st_size, "fit_iou": by_split, "cpu_s": time.process_time() - t0,
-            "types": prior.summary(), "default_lanes": prior.default_lanes}
+            "types": prior.summary(), "default_lanes": prior.default_lanes, "corner_round": prior.corner_round,
+            "corner_fit_iou": provenance.get("corner_fit_iou")}

@@ -4,10 +4,26 @@
   estimator (thesis 4.3.3) scores against the parameter type's distance transform (Table 4.1):
   a knot parameter (rb, lb, line) gives its one point base + theta * normal; a port parameter
   gives ``port_samples`` points along its port line (all four parameters of a port move that line).
-- ``render(model, theta, frame)``: road-region polygons (one per SD edge, from port to port or to
-  the edge's terminal / joint end), intersection polygons (the port ends in counter-clockwise
-  order, consecutive ports joined by straight lines, as the thesis's model does), lane lines
-  (per edge and line index, between the ports) and road boundaries.
+- ``render(model, theta, frame, corner_round)``: road-region polygons (one per SD edge, from port
+  to port or to the edge's terminal / joint end), intersection polygons (the port ends in
+  counter-clockwise order, consecutive ports joined by a corner, below), lane lines (per edge and
+  line index, between the ports) and road boundaries.
+
+Intersection corners. The thesis's model joins consecutive ports by straight lines (its 4.4.3
+names this as a limit: real kerbs are curved, so the chord adds road that is not there). Ours,
+beyond the thesis: between consecutive ports, the left end P0 of one port and the right end P1 of
+the next (looking out) are joined by a rational quadratic Bezier tangent to both road boundaries
+(each boundary's direction read over ``CORNER_TANGENT_M`` from its port): control point V =
+where the two boundaries, extended into the intersection, meet; weight w = k * sin(phi / 2),
+phi = the angle at V; k = ``corner_round``, one model constant (``HDMapModel.corner_round``, not
+in Theta: the prior fits it, src.estimators.hdmap_prior, and the estimator never moves it). With
+equal tangent lengths |V - P0| = |V - P1| = t, k = 1 is the circular arc of radius t tan(phi / 2)
+(a kerb radius); k -> 0 tends to the chord, k > 1 to the sharp corner V. k = 0 draws the thesis's
+straight chords exactly (no extra vertex). A corner falls back to the chord where the tangents do
+not meet in front of both ports (parallel, meeting behind a port, or meeting outside the polygon:
+a reflex / concave corner), where the roads are nearly collinear (phi above ``CORNER_MAX_ANGLE``,
+e.g. the straight kerb of a T-junction), where a tangent length exceeds ``CORNER_MAX_LEG`` chord
+lengths, or at a node of fewer than 3 ports. Roads, borders and lane lines do not depend on k.
 
 Roads and intersections share the port end points, so their union is gap-free at the ports.
 A road whose two ports pass each other (s at the u port >= s at the v port) has no extent and is
@@ -22,9 +38,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from src.estimators import se2
-from src.estimators.hdmap_model import KNOT_TYPES, PORT_TYPES, HDMapModel, HDModelError
+from src.estimators.hdmap_model import (
+    KNOT_TYPES,
+    PORT_TYPES,
+    HDMapModel,
+    HDModelError,
+    check_corner_round,
+)
 
 PORT_SAMPLES = 5   # ours: points per port line in X(theta) of a port parameter
+CORNER_TANGENT_M = 2.0              # ours: the boundary's tangent at a port is read over this arc length
+CORNER_MAX_ANGLE = np.radians(165)  # ours: corner angle phi above this = nearly collinear roads: chord
+CORNER_MAX_LEG = 3.0                # ours: a tangent length above this many chord lengths: chord
+CORNER_STEP_M = 0.5                 # ours: spacing of the corner curve's vertices (4..24 inner points)
 
 
 @dataclass
@@ -91,9 +117,59 @@ def _offset_line(model: HDMapModel, eid: int, offsets: np.ndarray, s_at: np.ndar
     return model.frames[eid].point(s_at) + off[:, None] * n
 
 
-def render(model: HDMapModel, theta=None, frame=None) -> RenderedMap:
-    """Roads, intersections and lane lines of the model at ``theta`` (default its mean), in ``frame``."""
+def _boundary_out(model: HDMapModel, theta: np.ndarray, port: int, side: str) -> np.ndarray:
+    """Unit outward direction (away from the node) of the road boundary on ``side`` ('right' /
+    'left', looking out) of ``port``, read over ``CORNER_TANGENT_M`` from the port along the edge."""
+    p = model.ports[port]
+    ek, L = model.edges[p.edge], model.frames[p.edge].length
+    # u end: right (looking out) = the edge's right boundary, out = +s; v end: right = the edge's left, out = -s
+    arr = (ek.rb if side == "right" else ek.lb) if p.end == 0 else (ek.lb if side == "right" else ek.rb)
+    out = 1.0 if p.end == 0 else -1.0
+    s0 = float(np.clip(theta[p.params[0]] if p.end == 0 else L - theta[p.params[0]], 0.0, L))
+    h = max(min(CORNER_TANGENT_M, 0.5 * L), 1e-3)
+    s1 = float(np.clip(s0 + out * h, 0.0, L))
+    if abs(s1 - s0) < 1e-6:   # port at the edge's far end: read the tangent on the node's side
+        s0, s1 = float(np.clip(s0 - out * h, 0.0, L)), s0
+    a, b = _offset_line(model, p.edge, theta[arr], np.array([s0, s1]))
+    v = (b - a) * np.sign(s1 - s0) * out
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-9 else model.frames[p.edge].tangent(s0) * out
+
+
+def corner_curve(p0, u0, p1, u1, k: float) -> np.ndarray:
+    """Inner vertices (N, 2) of the corner from ``p0`` (its road boundary runs out along ``u0``) to
+    ``p1`` (out along ``u1``), shape ``k`` (module doc); (0, 2) = the straight chord."""
+    p0, u0, p1, u1 = (np.asarray(v, float) for v in (p0, u0, p1, u1))
+    chord = p1 - p0
+    c = float(np.linalg.norm(chord))
+    if k <= 0 or c < 1e-6:
+        return np.zeros((0, 2))
+    # V = p0 - a u0 = p1 - b u1 (both boundaries extended back into the intersection)
+    m = np.stack([-u0, u1], axis=1)
+    det = float(np.linalg.det(m))
+    if abs(det) < 1e-9:
+        return np.zeros((0, 2))
+    a, b = np.linalg.solve(m, chord)
+    if a <= 1e-6 or b <= 1e-6 or max(a, b) > CORNER_MAX_LEG * c:
+        return np.zeros((0, 2))
+    v = p0 - a * u0
+    if chord[0] * (v - p0)[1] - chord[1] * (v - p0)[0] <= 0:   # V outside the ring (reflex corner)
+        return np.zeros((0, 2))
+    phi = float(np.arccos(np.clip(u0 @ u1, -1.0, 1.0)))   # angle at V between V->p0 (= u0) and V->p1 (= u1)
+    if phi > CORNER_MAX_ANGLE:
+        return np.zeros((0, 2))
+    w = k * np.sin(0.5 * phi)
+    n = int(np.clip(np.ceil((a + b) / CORNER_STEP_M), 4, 24))
+    t = np.linspace(0.0, 1.0, n + 2)[1:-1, None]
+    b0, b1, b2 = (1 - t) ** 2, 2 * w * t * (1 - t), t ** 2
+    return (b0 * p0 + b1 * v + b2 * p1) / (b0 + b1 + b2)
+
+
+def render(model: HDMapModel, theta=None, frame=None, corner_round: float | None = None) -> RenderedMap:
+    """Roads, intersections and lane lines of the model at ``theta`` (default its mean), in ``frame``.
+    ``corner_round``: the intersection corners' shape k (module doc), default the model's."""
     theta = model.check_theta(theta)
+    kc = model.corner_round if corner_round is None else check_corner_round(corner_round)
     out = RenderedMap()
     ports = model.port_geometry(theta)
     tol = 1e-6
@@ -124,7 +200,15 @@ def render(model: HDMapModel, theta=None, frame=None) -> RenderedMap:
             out.lane_lines.append(_to(frame, line))
             out.lane_line_ids.append((eid, j))
     for node, order in model.intersections.items():
-        pts = np.concatenate([[ports["right"][i], ports["left"][i]] for i in order])
+        if kc <= 0 or len(order) < 3:
+            pts = np.concatenate([[ports["right"][i], ports["left"][i]] for i in order])
+        else:
+            parts = []
+            for i, j in zip(order, order[1:] + order[:1]):
+                parts += [ports["right"][i][None], ports["left"][i][None]]
+                parts.append(corner_curve(ports["left"][i], _boundary_out(model, theta, i, "left"),
+                                          ports["right"][j], _boundary_out(model, theta, j, "right"), kc))
+            pts = np.concatenate(parts)
         out.intersections.append(_to(frame, _ring(pts)))
         out.intersection_nodes.append(node)
     return out

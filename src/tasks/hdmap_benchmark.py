@@ -20,6 +20,10 @@ std]}} plus "sequences" (per-sequence rows), "maps" (per-map means), "settings",
 ``hdmap_table.md`` and ``hdmap_fig4_6.png`` (per sequence: SD prior, MapLite prior, BEV intensity,
 road distance transform, posterior over the ground truth). The prior file is fitted by
 ``train.py model=maplite_prior`` when missing.
+
+Intersection corners (ours, beyond the thesis's straight port-to-port lines, 4.4.3): every model
+(prior and posteriors) is rendered with the corner shape ``corner_round`` (src.estimators.hdmap_render;
+0 = the thesis's chords), the prior file's value unless ``benchmark.corner_round`` overrides it.
 """
 
 from __future__ import annotations
@@ -204,6 +208,8 @@ def evaluate_sequence(seq: Sequence, ctx: MapContext, prior: MapLitePrior, rows,
     scorer = SequenceScorer.build(labeller or ctx.hd, seq.path, float(b.swath_half_width_m),
                                   float(b.eval_resolution_m))
     prior_model, warnings = prior.model_for(ctx.sd)
+    if b.get("corner_round") is not None:   # override of the prior's intersection-corner shape
+        prior_model = prior_model.copy_values(prior_model.mean, prior_model.var, corner_round=b.corner_round)
     k = figure_frame(seq, ctx.sd)
     fig = Figure(k, prior_model)
     result = {"sequence": seq.name, "map": seq.map_name, "split": seq.split, "drive": seq.drive,
@@ -313,6 +319,8 @@ def _run(cfg: DictConfig) -> dict:
                      "raw_osm_lane_width_m": float(b.raw_osm_lane_width_m),
                      "swath_half_width_m": float(b.swath_half_width_m), "eval_resolution_m": float(b.eval_resolution_m),
                      "delta_max_m": float(b.delta_max_m), "segmenter_checkpoint": ckpt,
+                     "corner_round": (float(b.corner_round) if b.get("corner_round") is not None
+                                      else f"prior file ({prior.corner_round:g})"),
                      "estimator": _params_dict(params), "sd_seeds": {n: c.seed for n, c in contexts.items()}},
         "runtime": {"wall_s": round(time.time() - wall0, 1), "cpu_s": round(time.process_time() - cpu0, 1)},
         "thesis": THESIS})
@@ -361,6 +369,7 @@ def table_markdown(report: dict, rows) -> str:
     note = (f"Swath: cells within {s['swath_half_width_m']} m of the driven path (a "
             f"{2 * s['swath_half_width_m']:.0f} m swath), {s['eval_resolution_m']} m cells; Raw OSM lane width "
             f"{s['raw_osm_lane_width_m']} m; prior {s['prior']} (fitted on {', '.join(s['prior_train_maps'])}); "
+            f"intersection corners k = {s.get('corner_round', 0)} (0 = the thesis's straight chords); "
             f"run {report['runtime']['wall_s']} s wall, {report['runtime']['cpu_s']} s CPU.")
     lines += ["", note, ""]
     return "\n".join(lines)
