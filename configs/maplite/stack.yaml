@@ -51,6 +51,15 @@ reg:                         # 3.3.3 topometric registration
   max_correction: 4.0        # ours: divergence test (m)
   recovery_after: 10         # ours: failures in a row before the wide recovery search
   recovery_correction: 12.0  # ours: divergence test while recovering (m)
+  along_range: 20.0          # ours: along-road re-anchoring: shifts along the heading up to +-20 m (0 = off)
+  along_step: 1.0            # ours: shift step (m)
+  along_points: 1000         # ours: scan points for the along-road profile and its refinement
+  along_min_shift: 2.0       # ours: smaller shifts are left to the grid search (m)
+  along_gain: 0.05           # ours: cost decrease per point the shift must bring over the local pose
+  along_unique: 0.03         # ours: runner-up beyond along_exclusion must be this much worse per point
+  along_exclusion: 4.0       # ours: m around the minimum that belong to it
+  along_confirm: 2           # ours: consecutive scans with the same shift before the jump
+  along_agree: 2.0           # ours: m within which consecutive shifts agree
 var:                         # 3.3.5 variational planner
   sensor_range: 30.0         # 3.3.5 X (ours: 30 m)
   goal_range: 22.0           # ours

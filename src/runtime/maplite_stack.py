@@ -24,6 +24,8 @@ planner's cost later: ``full_replan_latency`` when A* ran (100 ms on the car), e
 one replaces it (a queue of one, as a ROS subscriber keeps the latest), so a planner slower than
 the scan rate both delays every path and skips scans. All zero: paths apply at once.
 
+A registration that re-anchors along the road ('reanchored': a jump of up to 20 m when a junction
+comes into view, see topometric_registration) counts as registered; the route progress follows it.
 Faults degrade, never raise: no route -> stop; registration diverged or scan without road ->
 coast on odometry (counted) and slow to ``degraded_speed``; wheel-speed dropout longer than
 ``odom_timeout`` -> the EKF coasts and the car slows down; the vehicle's own cell off the segmented
@@ -234,7 +236,7 @@ class MapLiteStack:
         delta = between(self.last_scan_odom, odom)
         if self.p.registration:
             res = self.registration.update(delta, points, labels)
-            ok = res.status in ("ok", "recovered")
+            ok = res.status in ("ok", "recovered", "reanchored")
             self.status["registration"] = res.status
         else:
             self.registration.predict(delta)
