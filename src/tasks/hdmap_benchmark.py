@@ -29,8 +29,6 @@ Intersection corners (ours, beyond the thesis's straight port-to-port lines, 4.4
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,9 +46,9 @@ from src.estimators.hdmap_metrics import SequenceScorer
 from src.estimators.hdmap_model import HDMapModel, nominal_layout
 from src.estimators.hdmap_prior import MapLitePrior
 from src.estimators.hdmap_render import render
+from src.tasks.prior_file import ensure_prior
 
 console = Console()
-ROOT = Path(__file__).resolve().parents[2]
 ROWS = ("raw_osm", "prior", "maplite2", "oracle")
 ROW_NAMES = {"raw_osm": "Raw OSM", "prior": "MapLite Prior", "maplite2": "MapLite 2.0", "oracle": "Oracle"}
 METRICS = ("trace_accuracy", "iou")
@@ -250,11 +248,8 @@ def summarise(results: list[dict], rows) -> dict:
 
 # ---------------------------------------------------------------- setup
 def _prior(b) -> MapLitePrior:
-    path = Path(b.prior)
-    if not path.is_file():
-        console.print(f"[yellow]{path} missing: python train.py model=maplite_prior[/yellow]")
-        subprocess.run([sys.executable, "train.py", "model=maplite_prior", f"model.fit.out={path}",
-                        *(b.get("prior_train_overrides") or [])], cwd=ROOT, check=True)
+    path = ensure_prior(b.prior, b.get("prior_train_overrides"),
+                        log=lambda msg: console.print(f"[yellow]{msg}[/yellow]"))
     return MapLitePrior.load(path)
 
 

@@ -188,11 +188,13 @@ def _stats(labels: np.ndarray, bev: np.ndarray) -> dict:
 def generate(root: str, maps: dict, split: dict, size: str = "default", sizes: dict | None = None, seed: int = 0,
              overwrite: bool = False, workers: int = 1, progress: bool = True, scene: dict | None = None,
              lidar: dict | None = None, cameras: dict | None = None, drive: dict | None = None,
-             frame: dict | None = None) -> dict:
+             frame: dict | None = None, extra_train: dict | None = None) -> dict:
     """Render and write the dataset; returns the summary simulate.py prints.
 
     ``maps``: {name: HD map path}; ``split``: {train|val|heldout: [names]}; ``sizes``: {preset:
     {drives: {split: drives per map}, frame: {...FrameParams overrides}}}, ``size`` picks one.
+    ``extra_train``: {name: HD map path} added to the train split after every split map, so the
+    split maps keep their seeds (and frames) (src.sim.bev.osm_hd_maps; None: none).
     """
     t0 = time.time()
     sizes = sizes or {"default": {"drives": {"train": 4, "val": 2, "heldout": 2}}}
@@ -213,6 +215,11 @@ def generate(root: str, maps: dict, split: dict, size: str = "default", sizes: d
             if name in assigned:
                 raise ValueError(f"world=bev: map {name!r} is in split {assigned[name]} and {part}")
             assigned[name] = part
+    for name, path in (extra_train or {}).items():
+        if name in maps or name in assigned:
+            raise ValueError(f"world=bev: extra train map {name!r} clashes with a map of maps {sorted(maps)}")
+        maps = {**maps, name: path}
+        assigned[name] = "train"
     if not assigned:
         raise ValueError("world=bev: the split lists name no map")
     generator = json.loads(json.dumps({"world": "bev", "generator_version": GENERATOR_VERSION, "size": size,
