@@ -1,7 +1,7 @@
 """Benchmark of the BEV segmenter per frame on CPU (thesis 4.3.2; SPEC 8: medians, ratios).
 
 Measures, in one process on the same BEV frame at the default grid (256 x 256 cells at 0.2 m
-from the BEV world when data/bev_synth exists, else a random frame of the model's grid):
+from the BEV world when data/bev_synth_osm exists, else a random frame of the model's grid):
   onnx_1thread       ``BevSegmenter`` (normalise + ONNX inference + labels), 1 intra-op thread;
   onnx_default       the same with onnxruntime's default thread count;
   torch_1thread      the LightningModule's forward on the normalised frame, torch with 1 thread;
@@ -50,7 +50,7 @@ def _module(ckpt: str | None):
 def _frame(shape) -> tuple[np.ndarray, str]:
     from src.data.bev.frames import read_bev_dataset
 
-    root = ROOT / "data" / "bev_synth"
+    root = ROOT / "data" / "bev_synth_osm"
     if (root / "manifest.json").is_file():
         ds = read_bev_dataset(root, check_values=False)
         m = (ds.split("heldout") or list(ds.maps.values()))[0]

@@ -3,7 +3,7 @@
 # `python evaluate.py benchmark=bev_segmentation`. Trains `train.py model=bev_deeplab` into
 # ${benchmark.runs_dir}/bev_deeplab when the checkpoint is missing.
 name: bev_segmentation
-data_root: ${paths.data_dir}/bev_synth
+data_root: ${paths.data_dir}/bev_synth_osm
 runs_dir: ${paths.log_dir}/train/runs
 checkpoint: null          # null: ${benchmark.runs_dir}/bev_deeplab/checkpoints/last.ckpt (trained if missing)
 train_overrides: []       # extra train.py overrides for that training run

@@ -6,7 +6,7 @@
 # (src/tasks/hdmap_benchmark.py). Fits the prior (`train.py model=maplite_prior`) and trains the
 # segmenter (`train.py model=bev_deeplab`) when their files are missing.
 name: hdmap
-data_root: ${paths.data_dir}/bev_synth
+data_root: ${paths.data_dir}/bev_synth_osm
 splits: [val, heldout]    # never used to fit the prior or train the segmenter
 maps: null                # null: every map of those splits
 rows: [raw_osm, prior, maplite2, oracle]

@@ -20,7 +20,7 @@ from src.estimators.hdmap_prior import fit_prior
 from src.tasks import hdmap_benchmark as hb
 
 ROOT = Path(__file__).resolve().parents[2]
-BEV = ROOT / "data" / "bev_synth"
+BEV = ROOT / "data" / "bev_synth_osm"
 PRIOR = ROOT / "data" / "maplite_prior.json"
 SETTINGS = OmegaConf.create({"raw_osm_lane_width_m": 3.5, "swath_half_width_m": 15.0, "eval_resolution_m": 0.2,
                              "delta_max_m": 10.0})

@@ -15,8 +15,8 @@ and ONNX metadata. Crops are drawn from per-(seed, epoch, index) generators by t
 the main process, so runs are deterministic by ``seed`` whatever ``num_workers``; ``oversample``
 ({class: factor}) draws the train frames that contain a class factor x as often (ours: intersections
 exist only in one train map).
-``prepare_data`` writes the BEV world (``python simulate.py world=bev``) when ``root`` has no
-manifest and ``generate_if_missing``.
+``prepare_data`` writes the BEV world (``python simulate.py world=<world>``, default ``bev``) when
+``root`` has no manifest and ``generate_if_missing``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,13 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from src.data.bev.frames import CHANNELS, IGNORE_INDEX, MANIFEST, BevMap, read_bev_dataset
+from src.data.bev.frames import (
+    CHANNELS,
+    IGNORE_INDEX,
+    MANIFEST,
+    BevMap,
+    read_bev_dataset,
+)
 from src.runtime.bev_segmenter import no_data, normalise
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -179,7 +185,7 @@ class BevDataModule(L.LightningDataModule):
                  batch_size: int = 8, crops_per_epoch: int = 256, val_batch_size: int = 2, limit_val: int | None = 16,
                  limit_test: int | None = None, rotate: bool = True, flip: bool = True, min_valid: float = 0.25,
                  stats_frames: int = 64, num_workers: int = 0, seed: int = 0, world_overrides: list | None = None,
-                 oversample: dict | None = None):
+                 oversample: dict | None = None, world: str = "bev"):
         super().__init__()
         from src.data.lidar.datamodule import plain
 
@@ -197,8 +203,8 @@ class BevDataModule(L.LightningDataModule):
         if (Path(h.root) / MANIFEST).is_file():
             return
         if not h.generate_if_missing:
-            raise FileNotFoundError(f"{h.root}/{MANIFEST}: no BEV dataset; run `python simulate.py world=bev`")
-        cmd = [sys.executable, "simulate.py", "world=bev", f"world.root={Path(h.root).resolve()}",
+            raise FileNotFoundError(f"{h.root}/{MANIFEST}: no BEV dataset; run `python simulate.py world={h.world}`")
+        cmd = [sys.executable, "simulate.py", f"world={h.world}", f"world.root={Path(h.root).resolve()}",
                *(h.world_overrides or [])]
         print(f"BEV dataset missing at {h.root}: {' '.join(cmd[1:])}", flush=True)
         subprocess.run(cmd, cwd=ROOT, check=True)
