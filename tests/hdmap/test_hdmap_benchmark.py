@@ -127,7 +127,7 @@ def test_split_drives_by_the_world_clock():
 
 def _need_world():
     if not (BEV / "manifest.json").is_file():
-        pytest.skip(f"{BEV}: no BEV world (python simulate.py world=bev)")
+        pytest.skip(f"{BEV}: no BEV world (python simulate.py world=bev_osm)")
     try:
         from src.data.bev.sequences import read_sequences
 
