@@ -4,9 +4,9 @@ _target_: src.data.bev.datamodule.BevDataModule
 root: ${paths.data_dir}/bev_synth_osm
 world: bev_osm              # ours: the world=bev maps + HD maps synthesised from real OSM networks as extra TRAIN maps
                             # (configs/world/bev_osm.yaml; val / held-out frames are world=bev's). Held-out Starnberg,
-                            # overall / road / intersection / lane line, 2 seeds each: world=bev (data.root=data/bev_synth
-                            # data.world=bev) 0.943 / 0.873 / 0.840 / 0.739; bev_osm 0.960 / 0.875 / 0.934 / 0.759 and
-                            # 0.957 / 0.872 / 0.919 / 0.751
+                            # overall / road / intersection / lane line: world=bev (data.root=data/bev_synth
+                            # data.world=bev) 0.943 / 0.873 / 0.840 / 0.739; bev_osm, seeds 0 / 1 / 2: 0.960 / 0.875 /
+                            # 0.934 / 0.759, 0.957 / 0.872 / 0.919 / 0.751, 0.953 / 0.881 / 0.886 / 0.696
 generate_if_missing: true   # run `simulate.py world=${data.world} world.root=${data.root}` if the manifest is missing
 world_overrides: []         # extra simulate.py overrides for that run (e.g. [world.n_frames=8])
 crop: null                  # ours: whole 256 x 256 frames (intersections need the context: +0.13 held-out
