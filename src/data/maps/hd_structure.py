@@ -89,7 +89,7 @@ def _lateral_groups(lanes: dict[int, HDLane], keys) -> dict[int, int]:
     return {k: uf.find(k) for k in keys}
 
 
-def _segments_cross(a: np.ndarray, b: np.ndarray, eps: float = 1e-6) -> bool:
+def segments_cross(a: np.ndarray, b: np.ndarray, eps: float = 1e-6) -> bool:
     """Whether polylines a and b properly cross (touching at segment ends does not count)."""
     if (a[:, 0].max() < b[:, 0].min() or b[:, 0].max() < a[:, 0].min()
             or a[:, 1].max() < b[:, 1].min() or b[:, 1].max() < a[:, 1].min()):
@@ -161,7 +161,7 @@ def find_intersection_clusters(lanes: dict[int, HDLane]) -> list[list[int]]:
         a, b = ids[i], ids[j]
         if group[a] == group[b] or b in lanes[a].successors or b in lanes[a].predecessors:
             continue
-        if _segments_cross(centre[i], centre[j]):
+        if segments_cross(centre[i], centre[j]):
             crossings.add((a, b))
             cand |= {a, b}
 

@@ -51,7 +51,7 @@ import numpy as np
 
 from src.data.maps.errors import MapFormatError
 from src.data.maps.hd_structure import (
-    _segments_cross,  # the crossing rule the HD structure applies
+    segments_cross,  # the crossing rule the HD structure applies
 )
 from src.data.maps.osm_reader import DRIVABLE, merge_joints, read_osm
 from src.data.maps.sd_map import SDMap, SDNode, resample_polyline
@@ -237,7 +237,7 @@ def crossing_connectors(hd, road_ids: set[int], connector_ids: set[int]) -> set[
         c = ln.centerline()
         for cid in connector_ids:
             o = hd.lanes.get(cid)
-            if o is not None and cid not in ln.successors + ln.predecessors and _segments_cross(c, o.centerline()):
+            if o is not None and cid not in ln.successors + ln.predecessors and segments_cross(c, o.centerline()):
                 out.add(cid)
     return out
 
