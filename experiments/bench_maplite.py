@@ -4,7 +4,8 @@
 
 - registration update (goal <= 5 ms; thesis 20 ms), one scan of 2500 labelled points, s = 300
 - fast_update of a 2 km route (goal <= 0.2 ms; thesis 1.5 ms) vs full A* on the same route
-- full A* on the largest OSM extract (test.osm.pbf), ours vs networkx, same node pairs
+- full A* on the largest OSM extract (test.osm.pbf), ours vs networkx, same node pairs (and ours with
+  the default junction turn limit, a search over directed edges)
 - variational planner (goal <= 50 ms)
 - EKF step: predict + wheel-speed update (goal <= 100 us)
 Ratios are against the goal and against the thesis's figure in the same run.
@@ -92,17 +93,25 @@ def main() -> dict:
         reg.update(np.zeros(3), pts, lab)
     res["registration_update_ms"] = median_time(reg_step, 100) * 1e3
 
-    # A*: ours vs networkx on the largest extract
+    # A*: ours vs networkx on the largest extract. Costs are compared with the turn limit off
+    # (max_turn_deg=180: plain shortest paths, as networkx's); the default's turn rule is timed too.
     g = RoadGraph(sd)
+    g_plain = RoadGraph(sd, max_turn_deg=180.0)
     pairs = [tuple(rng.choice(nodes, 2, replace=False)) for _ in range(30)]
-    ours, nx_t, agree = [], [], 0
+    ours, turns, nx_t, agree = [], [], [], 0
     for u, v in pairs:
         t = time.perf_counter()
         try:
-            _, c = g.astar({u: 0.0}, {v: 0.0})
+            _, c = g_plain.astar({u: 0.0}, {v: 0.0})
         except Exception:
             c = None
         ours.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        try:
+            g.astar({u: 0.0}, {v: 0.0})
+        except Exception:
+            pass
+        turns.append(time.perf_counter() - t)
         t = time.perf_counter()
         try:
             c2 = networkx_astar_length(g, u, v)
@@ -111,6 +120,7 @@ def main() -> dict:
         nx_t.append(time.perf_counter() - t)
         agree += (c is None and c2 is None) or (c is not None and c2 is not None and abs(c - c2) < 1e-6)
     res["astar_ms_ours"] = float(np.median(ours) * 1e3)
+    res["astar_ms_ours_turn_limited"] = float(np.median(turns) * 1e3)
     res["astar_ms_networkx_incl_graph_build"] = float(np.median(nx_t) * 1e3)
     res["astar_agree"] = f"{agree}/{len(pairs)}"
     rp = FastReplanner(g)

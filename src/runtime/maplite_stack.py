@@ -55,6 +55,9 @@ from src.runtime.route_planner import FastReplanner, RoadGraph
 from src.runtime.speed_control import DynamicSpeedController, SpeedLimits, speed_law
 from src.runtime.variational_planner import VariationalParams, VariationalPlanner
 
+ROUTE_BEHIND_M = 10.0   # ours: route handed to the local planners, behind the car ...
+ROUTE_AHEAD_M = 100.0   # ... and ahead of it (> speed-control horizon 40 m + goal range 22 m)
+
 
 @dataclass
 class StackParams:
@@ -66,6 +69,7 @@ class StackParams:
     alpha: float = 0.1                 # 5.5.2 alpha
     recalculate_threshold: float = 8.0 # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
     goal_tolerance: float = 30.0       # ours: goal farther than this from the graph is rejected
+    max_turn_deg: float = 135.0        # ours: no junction turn sharper than this on a route (route_planner)
     degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
     turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
     junction_stop: float = 8.0         # ours: a goal at an intersection node: stop this far before it (= lookahead)
@@ -121,7 +125,9 @@ class MapLiteStack:
         self.p = params or StackParams()
         self.map = sd_map
         self.dmap = distance_map or RoadDistanceMap(sd_map, cell=0.5)
-        self.graph = graph or RoadGraph(sd_map)
+        if graph is None or graph.max_turn_deg != self.p.max_turn_deg:
+            graph = RoadGraph(sd_map, max_turn_deg=self.p.max_turn_deg)
+        self.graph = graph
         self.ekf = make_local_ekf(t0=t0)
         self.registration = TopometricRegistration(self.dmap, initial_pose_map, self.p.reg, seed=seed)
         self.replanner = FastReplanner(self.graph, self.p.recalculate_threshold, self.p.goal_tolerance,
@@ -274,7 +280,8 @@ class MapLiteStack:
         self.route_odom = route_odom
         self.mission.update(self.replanner.route, pose_map, float(self.ekf.x[3]), self._junction_ids)
         self.off_road = bool(len(points)) and not self._own_cell_is_road(points, labels)
-        ref_vehicle = to_frame(odom, route_odom)
+        route_ahead = self._route_ahead(route_odom)
+        ref_vehicle = to_frame(odom, route_ahead)
         plan = None
         if self.p.variational and self.path_odom is not None and self._planned and \
                 self.counts["scans"] % max(self.p.variational_every, 1):
@@ -299,7 +306,19 @@ class MapLiteStack:
             self.path_odom = transform_points(odom, local)
             self._planned = True
         else:
-            self.path_odom = route_odom
+            self.path_odom = route_ahead
+
+    def _route_ahead(self, route_odom: np.ndarray) -> np.ndarray:
+        """The route from ``ROUTE_BEHIND_M`` behind the vehicle's progress to ``ROUTE_AHEAD_M`` past it.
+
+        The local planners and pure pursuit start from the route point nearest the car. A route that
+        passes the same road twice (it loops round a block to head back, U-turns being barred) would
+        hand them the other pass, heading the wrong way, about half the time: the goal point then
+        flips behind the car, which weaves at full lock and stops at a 'road end' every few metres."""
+        s = self.replanner.route.s
+        progress = self.mission.progress
+        keep = (s >= progress - ROUTE_BEHIND_M) & (s <= progress + ROUTE_AHEAD_M)
+        return route_odom[keep] if keep.sum() >= 2 else route_odom[-2:]
 
     def _junction_stop(self, route) -> float:
         """``junction_stop`` (at most the route's length) when the route ends at an intersection node, else 0."""

@@ -3,11 +3,18 @@
 The map becomes a directed graph (both directions unless one-way) with Euclidean edge weights
 (polyline lengths); A* with the straight-line heuristic finds the shortest route. A route starts
 and ends part-way along edges: the vehicle pose and the goal are projected onto the nearest edge,
-and only the direction that agrees with the vehicle heading is allowed at the start (no U-turns).
-Nor may the search leave its first node back along the start edge (or end on the start edge from
-that node): a car stopped just before a junction (at a goal there) would otherwise get a route
-that drives 3 m on and then U-turns back the way it came, which it cannot drive; it stops and
-crawls at the "road ends" rule until the goal times out.
+and only the direction that agrees with the vehicle heading is allowed at the start.
+
+Turns (ours; the thesis plans on nodes): the search runs over directed edges, a state being
+(node, edge it was reached by, direction), so a turn rule holds at every node of the route. No
+U-turn back along the edge the car came by, and at a junction no turn sharper than
+``max_turn_deg`` (135 deg, the heading change between the arriving and the leaving edge over
+their first ``turn_span`` = 10 m). Why: a car with a 4.4 m turning radius cannot make a 160 deg
+turn on 5-7 m roads; on the benchmark's map 6 of 531 junction turns are sharper than 135 deg (the
+apex of a small triangle of junctions, acute Y forks), and a node-only A* routed through one of
+them into a road departure. The goal end obeys the same rule: the turn from the last arriving
+edge into the goal's edge. A car stopped just before a junction (at a goal there) therefore never
+gets a route that drives 3 m on and U-turns back the way it came.
 
 Algorithm 1 (``FastReplanner.step``): with no route, run A*; otherwise ``fast_update`` re-expresses
 the stored route with the newest registration (the path is kept in the map frame, so moving it is
@@ -85,9 +92,17 @@ def _cumlen(p: np.ndarray) -> np.ndarray:
 class RoadGraph:
     """Directed adjacency of an SDMap with Euclidean weights, plus an edge-projection index."""
 
-    def __init__(self, sd_map: SDMap, waypoint_step: float = 1.0):
+    def __init__(self, sd_map: SDMap, waypoint_step: float = 1.0, max_turn_deg: float = 135.0,
+                 turn_span: float = 10.0):
+        if not 0.0 < max_turn_deg <= 180.0 or turn_span <= 0:
+            raise ValueError(f"RoadGraph: max_turn_deg must be in (0, 180] (got {max_turn_deg}) and "
+                             f"turn_span > 0 m (got {turn_span})")
         self.map = sd_map
         self.waypoint_step = waypoint_step
+        self.max_turn_deg = float(max_turn_deg)
+        self.min_turn_cos = float(np.cos(np.radians(max_turn_deg)))
+        self.turn_span = float(turn_span)
+        self.node_degree = sd_map.degree()
         self.xy = {n: node.xy for n, node in sd_map.nodes.items()}
         self.adj: dict[int, list[tuple[int, float, int, bool]]] = {n: [] for n in sd_map.nodes}
         self.lengths = np.array([e.length for e in sd_map.edges])
@@ -95,6 +110,8 @@ class RoadGraph:
             self.adj[e.u].append((e.v, self.lengths[e.id], e.id, True))
             if not e.oneway:
                 self.adj[e.v].append((e.u, self.lengths[e.id], e.id, False))
+        self.dep_u = np.array([self._departure(e, True) for e in sd_map.edges]).reshape(-1, 2)
+        self.dep_v = np.array([self._departure(e, False) for e in sd_map.edges]).reshape(-1, 2)
         segs_a, segs_b, seg_edge, seg_s0 = [], [], [], []
         for e in sd_map.edges:
             p = e.polyline
@@ -130,57 +147,88 @@ class RoadGraph:
         return EdgeProjection(int(self.seg_edge[sel][i]), float(self.seg_s0[sel][i] + t[i] * np.sqrt(L2[i])),
                               float(d[i]), tangent)
 
-    # ---- A* ------------------------------------------------------------------------------
-    def astar(self, sources: dict[int, float], targets: dict[int, float], banned: dict[int, int] | None = None,
-              target_edge: int | None = None) -> tuple[list[int], float]:
-        """A* from several start nodes (with initial costs) to several goal nodes (with final costs).
+    # ---- turns --------------------------------------------------------------------------
+    def _departure(self, e, from_u: bool) -> np.ndarray:
+        """Unit vector leaving one end of an edge along it, over its first ``turn_span`` metres."""
+        p = e.polyline if from_u else e.polyline[::-1]
+        s = _cumlen(p)
+        q = np.array([np.interp(min(self.turn_span, s[-1]), s, p[:, 0]), np.interp(min(self.turn_span, s[-1]), s, p[:, 1])])
+        d = q - p[0]
+        n = float(np.linalg.norm(d))
+        return d / n if n > 1e-9 else np.zeros(2)
 
-        ``banned`` maps a source node to the edge the vehicle reaches it by (its start edge): that
-        edge may not be the first one taken, nor, as ``target_edge``, the last piece to a goal on it,
-        from that source. Either would be a U-turn at the first node, which the car cannot make."""
-        banned = banned or {}
+    def turn_allowed(self, node: int, e_in: int, fwd_in: bool, e_out: int, fwd_out: bool) -> bool:
+        """May a car arriving at ``node`` along (e_in, fwd_in) leave along (e_out, fwd_out)?
+
+        Never back along the edge it came by (a U-turn); at a junction (degree >= 3) not through a
+        turn sharper than ``max_turn_deg``. A bend of the road itself (degree 2) is always driven."""
+        if e_in < 0:
+            return True
+        if e_out == e_in and fwd_out != fwd_in and self.map.edges[e_in].u != self.map.edges[e_in].v:
+            return False
+        if self.node_degree[node] < 3:
+            return True
+        arrive = -(self.dep_v[e_in] if fwd_in else self.dep_u[e_in])
+        leave = self.dep_u[e_out] if fwd_out else self.dep_v[e_out]
+        return bool(arrive @ leave >= self.min_turn_cos)
+
+    # ---- A* ------------------------------------------------------------------------------
+    def astar(self, sources: dict[int, float], targets: dict[int, float],
+              arrive: dict[int, tuple[int, bool]] | None = None,
+              depart: dict[int, tuple[int, bool]] | None = None) -> tuple[list[int], float]:
+        """A* from several start nodes (with initial costs) to several goal nodes (with final costs):
+        (nodes passed, cost). ``arrive`` gives the (edge, forward) a source node is reached by and
+        ``depart`` the (edge, forward) driven from a goal node on to the goal; turns at every node,
+        these included, obey ``turn_allowed``."""
+        nodes, _, cost, _ = self._search(sources, {n: [(c, (depart or {}).get(n))] for n, c in targets.items()},
+                                      arrive or {})
+        return nodes, cost
+
+    def _search(self, sources, targets, arrive):
+        """A* over directed edges: a state is (node, edge it was reached by, direction), so a turn
+        limit holds at every node, not only the first. ``targets`` maps a goal node to its
+        [(final cost, departure or None)]. Returns (nodes, [(edge, forward)] between them, cost, the
+        departure taken at the last node)."""
         goal_xy = np.array([self.xy[n] for n in targets])
 
         def h(n):   # admissible: straight line to the nearest goal node
             return float(np.min(np.linalg.norm(goal_xy - self.xy[n], axis=1)))
 
-        g = dict(sources)
-        parent: dict[int, int | None] = {n: None for n in sources}
-        heap = [(c + h(n), c, n) for n, c in sources.items()]
+        g, parent, heap = {}, {}, []
+        for n, c in sources.items():
+            e, f = arrive.get(n, (-1, True))
+            state = (n, e, f)
+            g[state], parent[state] = c, None
+            heap.append((c + h(n), c, state))
         heapq.heapify(heap)
-        best_total, best_node = np.inf, None
+        best_total, best_state, best_dep = np.inf, None, None
         closed = set()
         while heap:
-            f, c, n = heapq.heappop(heap)
-            if f >= best_total:
+            f_cost, c, state = heapq.heappop(heap)
+            if f_cost >= best_total:
                 break
-            if n in closed:
+            if state in closed:
                 continue
-            closed.add(n)
-            u_turn = parent[n] is None and n in banned
-            if n in targets and c + targets[n] < best_total and not (u_turn and banned[n] == target_edge):
-                best_total, best_node = c + targets[n], n
-            for m, w, eid, _ in self.adj[n]:
-                if u_turn and eid == banned[n]:
+            closed.add(state)
+            n, e_in, fwd_in = state
+            for c_goal, dep in targets.get(n, ()):
+                if c + c_goal < best_total and (dep is None or self.turn_allowed(n, e_in, fwd_in, *dep)):
+                    best_total, best_state, best_dep = c + c_goal, state, dep
+            for m, w, eid, fwd in self.adj[n]:
+                if not self.turn_allowed(n, e_in, fwd_in, eid, fwd):
                     continue
-                cm = c + w
-                if cm < g.get(m, np.inf):
-                    g[m] = cm
-                    parent[m] = n
-                    heapq.heappush(heap, (cm + h(m), cm, m))
-        if best_node is None:
-            raise RouteError("goal unreachable from the start (disconnected graph or one-way streets)")
-        path = [best_node]
-        while parent[path[-1]] is not None:
-            path.append(parent[path[-1]])
-        return path[::-1], float(best_total)
-
-    def _edge_between(self, a: int, b: int, banned: int | None = None) -> tuple[int, bool]:
-        best = None
-        for m, w, eid, fwd in self.adj[a]:
-            if m == b and eid != banned and (best is None or w < best[0]):
-                best = (w, eid, fwd)
-        return best[1], best[2]
+                nxt, cm = (m, eid, fwd), c + w
+                if cm < g.get(nxt, np.inf):
+                    g[nxt], parent[nxt] = cm, state
+                    heapq.heappush(heap, (cm + h(m), cm, nxt))
+        if best_state is None:
+            raise RouteError("goal unreachable from the start (disconnected graph, one-way streets "
+                             f"or turns sharper than {self.max_turn_deg:.0f} deg)")
+        chain = [best_state]
+        while parent[chain[-1]] is not None:
+            chain.append(parent[chain[-1]])
+        chain.reverse()
+        return [st[0] for st in chain], [(st[1], st[2]) for st in chain[1:]], float(best_total), best_dep
 
     def plan(self, start, start_heading: float, goal, goal_tolerance: float = 30.0,
              start_edge: tuple[int, bool] | None = None) -> Route:
@@ -208,33 +256,34 @@ class RoadGraph:
         # same edge, goal ahead: no graph search
         if se.id == ge.id and ((allowed_fwd and gp.s >= sp.s) or (not allowed_fwd and gp.s <= sp.s)):
             return self._build([(se.id, allowed_fwd, sp.s, gp.s)], [])
-        sources = {se.v: Ls - sp.s} if allowed_fwd else {se.u: sp.s}
-        banned = {n: se.id for n in sources}         # no U-turn at the first node (back along se)
-        targets = {}
-        targets[ge.u] = gp.s                           # arrive at u, drive forward to s
+        first = se.v if allowed_fwd else se.u
+        sources = {first: Ls - sp.s if allowed_fwd else sp.s}
+        targets: dict[int, list] = {ge.u: [(gp.s, (ge.id, True))]}       # arrive at u, drive forward to s
         if not ge.oneway:
-            targets[ge.v] = min(targets.get(ge.v, np.inf), Lg - gp.s)
-        nodes, _ = self.astar(sources, targets, banned, target_edge=ge.id)
+            targets.setdefault(ge.v, []).append((Lg - gp.s, (ge.id, False)))
+        nodes, edges, _, last = self._search(sources, targets, {first: (se.id, allowed_fwd)})
         pieces = [(se.id, allowed_fwd, sp.s, Ls if allowed_fwd else 0.0)]
-        for k, (a, b) in enumerate(zip(nodes[:-1], nodes[1:])):
-            eid, fwd = self._edge_between(a, b, banned.get(a) if k == 0 else None)
+        for eid, fwd in edges:
             pieces.append((eid, fwd, 0.0 if fwd else self.lengths[eid], self.lengths[eid] if fwd else 0.0))
-        fwd_goal = nodes[-1] == ge.u      # arrived at u: drive u -> goal; at v: drive v -> goal
+        fwd_goal = bool(last[1])          # left the goal node forward (from u) or backward (from v)
         pieces.append((ge.id, fwd_goal, 0.0 if fwd_goal else Lg, gp.s))
         return self._build(pieces, nodes)
 
     def _build(self, pieces, nodes) -> Route:
-        pts, node_s, edges, ends = [], [], [], []
+        """Route of pieces (edge, forward, s0, s1). ``nodes[k]`` is where piece k ends, so its
+        station is that piece's end (not the nearest route point: a route that passes a junction
+        twice, looping round a block to turn back, would give both passes one station)."""
+        pts, edges, ends, piece_end = [], [], [], []
         for k, (eid, fwd, s0, s1) in enumerate(pieces):
             poly = self.map.edges[eid].polyline
             seg = _slice(poly, s0, s1)
-            if len(seg) < 2:
-                continue
-            if pts:
-                seg = seg[1:] if np.linalg.norm(seg[0] - pts[-1][-1]) < 1e-6 else seg
-            pts.append(seg)
-            edges.append((eid, fwd))
-            ends.append(_cumlen(np.concatenate(pts))[-1])      # arc length where this piece ends
+            if len(seg) >= 2:
+                if pts:
+                    seg = seg[1:] if np.linalg.norm(seg[0] - pts[-1][-1]) < 1e-6 else seg
+                pts.append(seg)
+                edges.append((eid, fwd))
+                ends.append(_cumlen(np.concatenate(pts))[-1])      # arc length where this piece ends
+            piece_end.append(ends[-1] if ends else 0.0)
         p = np.concatenate(pts) if pts else np.zeros((0, 2))
         if len(p) < 2:
             p = np.concatenate([p, p]) if len(p) else p
@@ -243,13 +292,11 @@ class RoadGraph:
             p = resample_polyline(p, self.waypoint_step)   # dense waypoints for the local planners
             q = np.linspace(0.0, ends[-1], len(p))          # resample_polyline's arc-length stations
         s = _cumlen(p) if len(p) else np.zeros(0)
-        for n in nodes:
-            d = np.linalg.norm(p - self.xy[n], axis=1)
-            node_s.append(s[int(np.argmin(d))])
+        node_s = np.interp(piece_end[:len(nodes)], q, s) if len(s) else np.zeros(len(nodes))
         k = np.minimum(np.searchsorted(np.array(ends), q - 1e-9, side="left"), max(len(edges) - 1, 0))
         point_edge = np.array([edges[i][0] for i in k], dtype=int) if edges else np.zeros(len(p), int)
         point_fwd = np.array([edges[i][1] for i in k], dtype=bool) if edges else np.ones(len(p), bool)
-        return Route(p, s, list(nodes), np.array(node_s), edges, float(s[-1]) if len(s) else 0.0,
+        return Route(p, s, list(nodes), np.asarray(node_s, dtype=float), edges, float(s[-1]) if len(s) else 0.0,
                      point_edge, point_fwd)
 
 

@@ -102,28 +102,28 @@ def test_algorithm1_fast_update_and_deviation_replan(grid_map):
 
 def test_mission_fsm_sequence(grid_map):
     g = RoadGraph(grid_map)
-    route = g.plan([10.0, 0.0], 0.0, [200.0, 150.0])      # east to node 2, then north
+    route = g.plan([10.0, 0.0], 0.0, [200.0, 50.0])       # east to node 2, then north (the only shortest route)
     fsm = MissionFSM()
     assert fsm.update(route, [10.0, 0.0, 0.0], 0.0) == WAIT_GOAL
-    fsm.set_goal([200.0, 150.0])
+    fsm.set_goal([200.0, 50.0])
     inter = {1, 2, 5}
     states = []
     for s in np.arange(0, route.length + 1, 2.0):
         xy = np.array([np.interp(s, route.s, route.points[:, 0]), np.interp(s, route.s, route.points[:, 1])])
         states.append(fsm.update(route, xy, 5.0, inter))
     assert DRIVE in states and INTERSECTION in states
-    assert [n for n, _ in fsm.traversals] == [1, 2, 5]
+    assert route.nodes == [1, 2] and [n for n, _ in fsm.traversals] == [1, 2]
     assert dict(fsm.traversals)[2] == "left" and dict(fsm.traversals)[1] == "straight"
     assert fsm.update(route, route.points[-1], 0.0, inter) == ARRIVED
     # a goal in a junction: stop_offset before the route's end is where the car stops and arrives
     fsm3 = MissionFSM()
-    fsm3.set_goal([200.0, 150.0])
+    fsm3.set_goal([200.0, 50.0])
     fsm3.stop_offset = 8.0
-    assert fsm3.stop_point(route) == pytest.approx([200.0, 142.0])
+    assert fsm3.stop_point(route) == pytest.approx([200.0, 42.0])
     stop = fsm3.stop_point(route)
     fsm3.progress = route.length - 20.0          # driven most of the way (progress is searched near the last)
     assert fsm3.update(route, stop, 0.0, inter) == ARRIVED and fsm3.remaining(route) == pytest.approx(0.0, abs=1e-6)
-    fsm3.set_goal([200.0, 150.0])
+    fsm3.set_goal([200.0, 50.0])
     assert fsm3.stop_offset == 0.0
     fsm2 = MissionFSM()
     fsm2.set_goal([0.0, 0.0])
@@ -164,13 +164,13 @@ def test_full_replan_starts_on_the_route_edge_not_a_side_road(grid_map):
 
 def test_mission_counts_no_traversal_far_off_the_route_or_twice(grid_map):
     g = RoadGraph(grid_map)
-    route = g.plan([10.0, 0.0], 0.0, [200.0, 150.0])
+    route = g.plan([10.0, 0.0], 0.0, [200.0, 50.0])
     fsm = MissionFSM()
-    fsm.set_goal([200.0, 150.0])
+    fsm.set_goal([200.0, 50.0])
     for x in np.arange(10.0, 170.0, 2.0):                      # 20 m beside the route: not on it
         fsm.update(route, [x, 20.0, 0.0], 5.0, {1, 2, 5})
     assert fsm.traversals == []
-    fsm.set_goal([200.0, 150.0])
+    fsm.set_goal([200.0, 50.0])
     for x in np.arange(10.0, 130.0, 2.0):
         fsm.update(route, [x, 0.0, 0.0], 5.0, {1, 2, 5})
     fsm.new_route()                                            # replanned from behind node 1
