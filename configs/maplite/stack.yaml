@@ -13,6 +13,8 @@ max_turn_deg: 135.0          # ours: no junction turn sharper than this anywhere
 degraded_speed: 3.0          # ours: speed cap while coasting on odometry / off the segmented road
 turn_speed: 3.5              # ours: speed cap for left/right turns at intersections
 junction_stop: 8.0            # ours: a goal at an intersection node: stop this far before it (= lookahead)
+junction_cluster_gap: 25.0   # ours: ... or before the first of its junction's nodes on the route (each this close
+                             # to the next): one junction split by OSM into several nodes is stopped before, not inside
 odom_timeout: 0.5            # ours: wheel-speed silence that counts as a dropout (s)
 diverged_slow_after: 5       # ours: failed registrations in a row before slowing down
 road_end_distance: 8.0       # ours: goal point nearer than this (= lookahead) and ...

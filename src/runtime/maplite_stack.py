@@ -15,8 +15,9 @@ moves with odometry only), ``variational`` (off: pure pursuit follows the route 
 
 Mission: the FSM's INTERSECTION sub-task caps the speed for left/right turns (``turn_speed``);
 stopped within ``goal_radius`` of the goal ends the mission (no replan around the block); a goal
-at an intersection node is stopped at ``junction_stop`` before the node (out of the junction, so
-the next route's first turn has room).
+at an intersection node is stopped at ``junction_stop`` before the node, or before the first node
+of its junction when OSM splits one junction into several close nodes (out of the junction, so the
+next route's first turn has room).
 Latency (3.3.4, the 'no smart replanning' ablation of 3.4.4): perception and planning run as one
 serial pipeline. A scan's path reaches the controller ``perception_latency`` plus the route
 planner's cost later: ``full_replan_latency`` when A* ran (100 ms on the car), else
@@ -73,6 +74,7 @@ class StackParams:
     degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
     turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
     junction_stop: float = 8.0         # ours: a goal at an intersection node: stop this far before it (= lookahead)
+    junction_cluster_gap: float = 25.0 # ours: ... before the first of its junction's nodes on the route, each this close to the next
     odom_timeout: float = 0.5          # ours: wheel-speed silence that counts as a dropout (s)
     diverged_slow_after: int = 5       # ours: consecutive failed registrations before slowing
     road_end_distance: float = 8.0     # ours: goal point nearer than this (= lookahead) and ...
@@ -321,12 +323,23 @@ class MapLiteStack:
         return route_odom[keep] if keep.sum() >= 2 else route_odom[-2:]
 
     def _junction_stop(self, route) -> float:
-        """``junction_stop`` (at most the route's length) when the route ends at an intersection node, else 0."""
+        """How far before the route's end the car stops: 0, or, when the route ends at an
+        intersection node, ``junction_stop`` before the junction it belongs to (at most the route's
+        length). A junction that OSM splits into several nodes (a dual carriageway's crossing, a
+        small triangle) is one junction: its nodes on the route, each within ``junction_cluster_gap``
+        of the next, are walked back from the goal and the car stops before the first. Why: stopped
+        between them, the next route starts with two turns within 10-20 m from standstill, which
+        swept the car off the road or left it at a perceived road end until the goals timed out."""
         if route is None or not len(self._junctions) or len(route.points) < 2:
             return 0.0
         if np.min(np.linalg.norm(self._junctions - route.points[-1], axis=1)) > 1.0:
             return 0.0
-        return float(min(self.p.junction_stop, route.length))
+        entry = route.length
+        for node, s in zip(reversed(route.nodes), reversed(list(route.node_s))):
+            if node not in self._junction_ids or entry - s > self.p.junction_cluster_gap:
+                break
+            entry = float(s)
+        return float(min(route.length - entry + self.p.junction_stop, route.length))
 
     def _road_ends(self, plan, ref_vehicle) -> bool:
         """The goal point is close although the reference goes on: no perceived road ahead."""
