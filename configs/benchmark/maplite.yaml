@@ -16,6 +16,8 @@ route_length: [1000.0, 1500.0]   # 3.4.4: a 1.2 km test route ...
 route_min_intersections: 8       # ... with ten intersections (ours: at least 8 on this map)
 random_km: 16.0                  # 3.4.4: 16.1 km ...
 random_min_intersections: 100    # ... with 107 intersection traversals
+random_seed_offsets: [0, 1000, 2000]  # ours: the random-destination test also from seed + 1000, + 2000 (goal
+                                 # sequence, start and sensor noise); 0 is the one reported as random_destinations
 min_goal_distance: 400.0         # ours
 ablations: [reference, maplite, no_registration, no_variational_planner, neither, no_smart_replanning]
 full_replan_latency_s: 0.1       # 3.3.4: route planning latency without fast_update (100 ms)

@@ -259,13 +259,23 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
             keys.append((name, run))
     random_km = float(cfg.get("random_km", 16.0))
     sampler = random_goal_sampler(sc, float(cfg.get("min_goal_distance", 400.0)))
-    if random_km > 0:
-        g0 = sampler(rng, np.array([*route.points[0], 0.0]))
-        s0, _ = start_pose_towards(sc, route.points[0], g0)
-        jobs.insert(0, ("maplite", dict(base, **latency), seed + 7, {"start_pose": s0, "goals": [g0], "min_km": random_km,
-                                                     "goal_sampler": sampler,
-                                                     "min_intersections": int(cfg.get("random_min_intersections", 0))}))
-        keys.insert(0, ("random", 0))
+    offsets = [int(o) for o in cfg.get("random_seed_offsets", [0])] if random_km > 0 else []
+    if offsets and offsets[0] != 0:
+        raise ValueError(f"benchmark.random_seed_offsets: {offsets}; expected a list starting with 0 "
+                         "(the benchmark's own random run, reported as random_destinations)")
+    for o in reversed(offsets):
+        # offset 0 uses the test route's rng as it stands; offset o replays that recipe from seed + o
+        r_rng, r_route = rng, route
+        if o:
+            r_rng = np.random.default_rng(seed + o)
+            r_route = pick_test_route(sc, r_rng, tuple(cfg.get("route_length", (1000.0, 1500.0))),
+                                      int(cfg.get("route_min_intersections", 8)))[2]
+        g0 = sampler(r_rng, np.array([*r_route.points[0], 0.0]))
+        s0, _ = start_pose_towards(sc, r_route.points[0], g0)
+        jobs.insert(0, ("maplite", dict(base, **latency), seed + o + 7, {"start_pose": s0, "goals": [g0], "min_km": random_km,
+                                                         "goal_sampler": sampler,
+                                                         "min_intersections": int(cfg.get("random_min_intersections", 0))}))
+        keys.insert(0, ("random", o))
     t0 = time.perf_counter()
     results = _map_jobs(jobs, int(cfg.get("workers", 2)))
     logs = {k: r[0] for k, r in zip(keys, results)}
@@ -302,6 +312,11 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
         report["random_destinations"] = {"km": rl.distance_m / 1000, "intersections": len(rl.traversals),
                                          "interventions": len(rl.interventions), "goals_reached": rl.goals_reached,
                                          "goals_failed": rl.goals_failed, "faults": len(rl.faults), "aborted": rl.aborted}
+        report["random_destinations_by_seed"] = {
+            str(o): {"km": logs[("random", o)].distance_m / 1000, "intersections": len(logs[("random", o)].traversals),
+                     "interventions": len(logs[("random", o)].interventions),
+                     "goals_reached": logs[("random", o)].goals_reached, "goals_failed": logs[("random", o)].goals_failed,
+                     "aborted": logs[("random", o)].aborted} for o in offsets}
         plot_run(sc, rl, out.parent / "maplite_random_destinations.png",
                  f"MapLite random destinations: {rl.distance_m / 1000:.1f} km, {len(rl.traversals)} intersections, "
                  f"{len(rl.interventions)} interventions")
@@ -331,4 +346,9 @@ def _write_table(report: dict, path: Path) -> None:
     if rd:
         lines.append(f"Random destinations: {rd['km']:.1f} km, {rd['intersections']} intersections, "
                      f"{rd['interventions']} interventions")
+        for o, r in report.get("random_destinations_by_seed", {}).items():
+            if o != "0":
+                lines.append(f"- seed offset +{o}: {r['km']:.1f} km, {r['intersections']} intersections, "
+                             f"{r['interventions']} interventions, {r['goals_reached']} goals reached, "
+                             f"{r['goals_failed']} given up")
     path.write_text("\n".join(lines) + "\n")
