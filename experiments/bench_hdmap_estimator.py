@@ -16,8 +16,10 @@ medians, one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1)):
   drivable_sdt     the part of an update spent on the drivable-region transform the estimator
                    derives from the three class transforms (module doc).
 
-Reports the number of in-view parameters (knots, ports) and the L-BFGS-B iterations / cost
-evaluations. Usage: python experiments/bench_hdmap_estimator.py [--repeats 15]
+Reports the number of in-view parameters (knots, ports, corners) and the L-BFGS-B iterations / cost
+evaluations. The models are per-corner (src.estimators.hdmap_model, ours: one intersection-corner
+shape per corner in Theta, what ``train.py model=maplite_prior`` now fits), so each update also
+solves the in-view corners; ``--global-corners`` measures the global-k model (no corner parameter). Usage: python experiments/bench_hdmap_estimator.py [--repeats 15]
 Writes experiments/results/bench_hdmap_estimator.json.
 """
 
@@ -45,6 +47,7 @@ from src.data.maps.hd_to_sd import derive_sd_map
 from src.estimators import hdmap_estimator
 from src.estimators.hdmap_estimator import CLASSES, HDMapEstimator
 from src.estimators.hdmap_fit import fit_hd_map
+from src.estimators.hdmap_model import CORNER
 from src.estimators.hdmap_prior import fit_prior
 from src.estimators.occlusion_distance_transform import class_distance_transforms
 
@@ -84,8 +87,12 @@ def repeat_update(model, dts, pose, repeats: int) -> dict:
             "vs_goal_100ms": round(float(np.median(cpu)) / GOAL_S, 3), **summary(rep)}
 
 
+CORNERS = True              # per-corner models (module doc); --global-corners turns it off
+
+
 def summary(rep) -> dict:
     return {"ok": rep.ok, "n_in_view": rep.n_in_view, "n_knots": rep.n_knots, "n_ports": rep.n_ports,
+            "n_corners": rep.n_corners,
             "iterations": rep.iterations, "evaluations": rep.evaluations,
             "delta_before_m": round(rep.delta_before, 4), "delta_after_m": round(rep.delta_after, 4)}
 
@@ -97,11 +104,15 @@ def crossroads_case(repeats: int) -> dict:
     from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
 
     hd = fixtures.crossroads.__wrapped__()
-    fit = fit_hd_map(hd, exact_crossroads_sd(), iou_resolution_m=0)
+    fit = fit_hd_map(hd, exact_crossroads_sd(), iou_resolution_m=0, corners=CORNERS)
     m = fit.model
     rng = np.random.default_rng(0)
-    scale = np.where(m.ptype == 4, 0.1, 1.0)
-    prior = m.copy_values(fit.theta + rng.uniform(-1, 1, m.n_params) * scale, np.where(m.ptype == 4, 0.05, 1.0))
+    scale = np.where(m.ptype == 4, 0.1, np.where(m.ptype == CORNER, 0.25, 1.0))
+    var = np.where(m.ptype == 4, 0.05, np.where(m.ptype == CORNER, 0.4, 1.0))
+    mean = fit.theta + rng.uniform(-1, 1, m.n_params) * scale
+    corner = m.ptype == CORNER
+    mean[corner] = np.maximum(mean[corner], 0.0)
+    prior = m.copy_values(mean, var)
     pose = np.array([0.0, -1.75, 0.0])
     return repeat_update(prior, oracle_dts(LabelRasterizer(hd), pose), pose, repeats)
 
@@ -111,7 +122,7 @@ def heldout_prior_and_maps():
     fits = []
     for name, path in TRAIN.items():
         hd = load_hd_map(path)
-        fits.append(fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=0), iou_resolution_m=0, name=name))
+        fits.append(fit_hd_map(hd, derive_sd_map(hd, 8.0, seed=0), iou_resolution_m=0, name=name, corners=CORNERS))
     prior = fit_prior(fits, {"train": sorted(TRAIN)})
     hd = load_hd_map(HELDOUT)
     return prior, hd, derive_sd_map(hd, 8.0, seed=0)
@@ -121,7 +132,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--out", default=str(ROOT / "experiments" / "results" / "bench_hdmap_estimator.json"))
+    parser.add_argument("--global-corners", action="store_true", help="the global-k model (no corner parameters)")
     args = parser.parse_args()
+    global CORNERS
+    CORNERS = not args.global_corners
     cv2.setNumThreads(1)
     load_start = list(os.getloadavg())
 
@@ -148,7 +162,7 @@ def main() -> None:
         grid_cpu.append(time.process_time() - c)
 
     result = {
-        "grid": list(SHAPE), "resolution_m": RES, "threads": 1,
+        "grid": list(SHAPE), "resolution_m": RES, "threads": 1, "corner_params": CORNERS,
         "drive": {"map": HELDOUT.stem, "intersection": INTERSECTION, "frames": len(rows),
                   "all_ok": all(r.ok for r, _, _ in rows),
                   "median_s": round(float(np.median(wall)), 5), "median_cpu_s": round(float(np.median(cpu)), 5),
@@ -157,7 +171,8 @@ def main() -> None:
                   "frames_over_goal": int((cpu > GOAL_S).sum()),
                   "median_n_in_view": float(np.median([r.n_in_view for r, _, _ in rows])),
                   "median_iterations": float(np.median([r.iterations for r, _, _ in rows])),
-                  "max_ports_in_view": int(max(r.n_ports for r, _, _ in rows))},
+                  "max_ports_in_view": int(max(r.n_ports for r, _, _ in rows)),
+                  "median_corners_in_view": float(np.median([r.n_corners for r, _, _ in rows]))},
         "intersection": {"frame": k, **repeat_update(beliefs[k], frames[k], poses[k], args.repeats)},
         "crossroads": crossroads_case(args.repeats),
         "drivable_sdt_cpu_s": round(float(np.median(grid_cpu)), 5),

@@ -21,7 +21,10 @@ estimator: {}             # overrides of estimator_config's values
 corner_round: null        # ours (beyond the thesis): intersection-corner shape k (hdmap_render: 0 = the thesis's
                           #   straight chords, 1 = circular arcs); null = the prior file's value, which
                           #   `train.py model=maplite_prior` fits on the train maps (0.25: fit IoU 0.9512 / 0.9520 /
-                          #   0.9514 at k = 0 / 0.25 / 1); a prior file fitted before the field existed reads as 0
+                          #   0.9514 at k = 0 / 0.25 / 1); a prior file fitted before the field existed reads as 0.
+                          #   A prior file with the per-corner type (model.fit.corner_params) gives one k per
+                          #   corner in Theta, estimated online; a number here forces one global k for every
+                          #   corner (the model without that type, exactly as before it existed)
 raw_osm_lane_width_m: 3.5 # thesis "a fixed nominal lane width" (ours: 3.5 m) x lanes per direction
 swath_half_width_m: 15.0  # thesis "a 30 m swath around the vehicle": cells within 15 m of the driven path
 eval_resolution_m: 0.2    # ours: metric raster cell (the BEV grid's finest cell)

@@ -33,3 +33,6 @@ ftol: 1.0e-7               # ours: L-BFGS-B relative cost tolerance (1e-10 cost 
 gtol: 1.0e-5               # ours: L-BFGS-B projected-gradient tolerance
 fd_step_m: 0.01            # ours: central finite-difference step of port_d (a, r, l: analytic)
 cost_tolerance: 1.0e-9     # ours: a result whose cost rose by more than this (relative) is rejected
+w_corner: 1.0              # ours, beyond the thesis (per-corner models only): likelihood weight of each of a
+                           #   corner curve's 9 points, x one knot's (val map Anglet, MapLite 2.0 IoU
+                           #   0.954 / 0.961 / 0.965 / 0.966 / 0.967 at 1/9 / 1/3 / 1 / 20/9 / 50/9)

@@ -29,3 +29,7 @@ model:
                                  # model's intersection-corner shape (hdmap_render: 0 = chords, 1 = circular
                                  # arcs); "fit" = the value of corner_grid with the best training fit IoU
     corner_grid: null            # null: src.estimators.hdmap_fit.CORNER_GRID
+    corner_params: true          # ours, beyond the thesis: also fit each train corner's k and regress the
+                                 # per-corner type "corner" (hdmap_prior), so Theta holds one k per corner and
+                                 # the estimator moves it; false = the global k above only (the file then
+                                 # builds global-k models, as before the type existed)

@@ -80,6 +80,24 @@ Bounded steps: each parameter may move at most min(max_step_sigmas * sigma, max_
 max_step_rad) in one frame, and stays physical (0 <= port_d <= edge length, port_r / port_l >=
 min_port_half_m, |port_a| <= max_port_angle_rad).
 
+Intersection corners (ours, beyond the thesis; only for a model in the per-corner mode,
+src.estimators.hdmap_model): a corner's shape k moves its curve (src.estimators.hdmap_render), the
+kerb between two port ends, so its X(theta) is ``CORNER_SAMPLES`` points of the curve at fixed
+Bezier parameters t, scored like the other boundaries against the road-region edge: delta = the
+mean |E| over them (cost form smoothed as above). A corner is in view when the curve is not a
+chord whatever k (hdmap_render.corner_control) and every point at the current mean lies in the
+grid with data. Third problem, solved after the knots and ports of the frame (its curve's ends
+and tangents are taken at their new means: one block-coordinate step per frame, the next frame
+continues), with the analytic gradient dB/dk = sin(phi / 2) 2 t (1 - t) (V - B) / S of the rational
+Bezier B = (b0 P0 + b1 V + b2 P1) / S; corners are independent given the ports, so the problem is
+separable. Its likelihood term is ``w_corner`` x the SUM of its points' distances (each curve point
+one term, as a knot's one point; the ports use the mean over their points instead): a unit of k
+moves the curve by only ~1-2 m, and with the mean alone the fitted prior (sigma ~0.6) outweighs
+even a perfect measurement (a corner off by 1.25 moved 0.4 in 4 oracle frames; with the sum it
+reaches the truth). The reported delta is the mean over the points. Bounds: the step max_step_sigmas * sigma and the physical range [0, CORNER_K_MAX];
+variance floor ``var_floor_m2``. A model in the global corner mode has no corner parameter and
+takes none of this (bit-for-bit the previous estimator).
+
 Variance update (thesis: Sigma_t = [P(Z_t | mu_t), P(mu_t | Z_1:t-1)] W_Sigma^T, "tuned").
 Ours: with L_i = 1 - delta_i(mu_t) / delta_max the likelihood at the new mean,
 sigma_t^2 = sigma_{t-1}^2 * (1 - w_sigma * L_i), floored at ``var_floor_m2`` / ``var_floor_rad2``
@@ -102,6 +120,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from src.estimators.hdmap_model import (
+    CORNER,
+    CORNER_K_MAX,
     LB,
     LINE,
     PORT_A,
@@ -111,10 +131,12 @@ from src.estimators.hdmap_model import (
     TANGENT_HALF_M,
     HDMapModel,
 )
+from src.estimators.hdmap_render import corner_control, corner_geometry
 from src.estimators.occlusion_distance_transform import signed_distance_transform
 
 CLASSES = ("road", "intersection", "lane_line")
 EDGE, INTER, LINES = range(3)        # fields sampled: road-region edge E, intersection SDT, lane-line SDT
+CORNER_SAMPLES = 9                   # ours: points of a corner's curve in its X(theta) (module doc)
 
 
 @dataclass
@@ -143,13 +165,14 @@ class HDMapEstimatorParams:
     gtol: float = 1e-5                      # ours: L-BFGS-B projected gradient tolerance
     fd_step_m: float = 0.01                 # ours: finite-difference step of port_d
     cost_tolerance: float = 1e-9            # ours: a result whose cost rose by more than this is rejected
+    w_corner: float = 1.0                   # ours: likelihood weight of each corner-curve point, x one knot's
 
     def validate(self) -> HDMapEstimatorParams:
         def bad(name, want):
             raise ValueError(f"hdmap estimator params: {name}={getattr(self, name)!r}; expected {want}")
         positive = ("delta_max", "smooth_eps_m", "edge_tau_m", "edge_step_m", "max_step_sigmas", "max_step_m", "max_step_rad",
                     "min_port_half_m", "max_port_angle_rad", "var_floor_m2", "var_floor_rad2", "ftol", "gtol",
-                    "fd_step_m")
+                    "fd_step_m", "w_corner")
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
@@ -182,6 +205,7 @@ class UpdateReport:
     cpu_seconds: float = 0.0                # process CPU time of the update
     n_knots: int = 0                        # in-view knot parameters
     n_ports: int = 0                        # in-view ports (4 parameters each)
+    n_corners: int = 0                      # in-view corner shapes (per-corner models)
     iterations: int = 0                     # L-BFGS-B iterations, knots + ports
     evaluations: int = 0                    # cost evaluations, knots + ports
     delta_before: float = float("nan")      # mean delta of the in-view parameters at the previous mean (m)
@@ -480,6 +504,25 @@ class HDMapEstimator:
             rep.iterations += nit
             rep.evaluations += nfev
 
+        if m.corners:   # per-corner shapes, at the frame's new knots and ports (module doc)
+            prob = _CornerProblem.in_view(self, sample, grid, new_mean, margin_px)
+            if prob is not None:
+                x, c_before, c_after, nit, nfev, why = prob.solve()
+                if why:
+                    return UpdateReport(False, int(n_in), f"corner update rejected: {why}; estimate unchanged",
+                                        rep.cost_before + c_before, rep.cost_after + c_after,
+                                        n_knots=int(knots.size), n_ports=int(ports.size), in_view=in_view)
+                idx = prob.idx
+                solved.append((idx, prob.delta(mu[idx]), prob.delta(x)))
+                new_mean[idx] = x
+                rep.cost_before += c_before
+                rep.cost_after += c_after
+                rep.iterations += nit
+                rep.evaluations += nfev
+                rep.n_corners = int(idx.size)
+                rep.n_in_view = int(n_in + idx.size)
+                rep.in_view = np.sort(np.concatenate([in_view, idx]))
+
         # variances: shrink by the likelihood at the new mean (module doc)
         idx, d_before, d_after = (np.concatenate(parts) for parts in zip(*solved))
         L = np.clip(1.0 - d_after / p.delta_max, 0.0, 1.0)
@@ -488,7 +531,8 @@ class HDMapEstimator:
         new_var[idx] = np.maximum(var[idx] * (1.0 - p.w_sigma * L), np.minimum(var[idx], floor))
         m.mean, m.var = new_mean, new_var
         rep.delta_before, rep.delta_after = float(d_before.mean()), float(d_after.mean())
-        rep.message = (f"updated {knots.size} knot parameters and {ports.size} ports; mean delta "
+        corners = f" and {rep.n_corners} corners" if rep.n_corners else ""
+        rep.message = (f"updated {knots.size} knot parameters and {ports.size} ports{corners}; mean delta "
                        f"{rep.delta_before:.3f} -> {rep.delta_after:.3f} m")
         return rep
 
@@ -506,6 +550,10 @@ class HDMapEstimator:
         phys_lo[angle], phys_hi[angle] = -p.max_port_angle_rad, p.max_port_angle_rad
         wid = (t == PORT_R) | (t == PORT_L)
         phys_lo[wid] = p.min_port_half_m
+        corner = t == CORNER   # unitless: the step in sigmas only, within [0, CORNER_K_MAX]
+        step[corner] = p.max_step_sigmas * sd[corner]
+        lo[corner], hi[corner] = mu[corner] - step[corner], mu[corner] + step[corner]
+        phys_lo[corner], phys_hi[corner] = 0.0, CORNER_K_MAX
         # never exclude the current mean (a prior outside the physical range may stay where it is)
         lo = np.minimum(np.maximum(lo, phys_lo), mu)
         hi = np.maximum(np.minimum(hi, phys_hi), mu)
@@ -703,3 +751,73 @@ class _PortProblem:
         x, cb, ca, nit, nfev, why = _solve(self, self.mu.ravel().copy(), self.lo.ravel(), self.hi.ravel(),
                                            self.est.params)
         return x.reshape(self.mu.shape), cb, ca, nit, nfev, why
+
+
+class _CornerProblem:
+    """J over the in-view corner shapes k (module doc): separable, analytic gradient."""
+
+    def __init__(self, est: HDMapEstimator, sample: _Sampler, grid: _Grid, idx, sin_half, p0, v, p1):
+        self.est, self.sample, self.grid, p, m = est, sample, grid, est.params, est.model
+        self.idx, self.sin_half = idx, sin_half                   # (n,), (n,)
+        self.p0, self.v, self.p1 = p0[:, None], v[:, None], p1[:, None]   # (n, 1, 2)
+        self.t = np.linspace(0.0, 1.0, CORNER_SAMPLES + 2)[1:-1][None, :, None]   # (1, T, 1)
+        self.mu, self.var = m.mean[idx], m.var[idx]
+        self.lo, self.hi = est._bounds(idx)
+        self.w_like = p.w_mu[0] * p.w_corner / p.delta_max    # each curve point one term, as a knot's point
+        self.w_prior = p.w_mu[1]
+
+    @classmethod
+    def in_view(cls, est: HDMapEstimator, sample: _Sampler, grid: _Grid, theta: np.ndarray, margin_px: float):
+        """The problem of the corners in view at ``theta`` (module doc), or None."""
+        m = est.model
+        g = m.port_geometry(theta)
+        h, w = grid.shape
+        rows = []
+        for c in m.corners:
+            mid = grid.pixels(0.5 * (g["left"][c.left_of] + g["right"][c.right_of])[None])[0]
+            if not (0 <= mid[0] <= w - 1 and 0 <= mid[1] <= h - 1):
+                continue
+            p0, u0, p1, u1 = corner_geometry(m, theta, c, g)
+            ctl = corner_control(p0, u0, p1, u1)
+            if ctl is not None:
+                rows.append((c.param, ctl[1], p0, ctl[0], p1))
+        if not rows:
+            return None
+        idx, sh, p0, v, p1 = (np.array(col) for col in zip(*rows))
+        prob = cls(est, sample, grid, idx.astype(int), sh.astype(float), p0, v, p1)
+        val, _, _ = sample(np.full((len(idx), CORNER_SAMPLES), EDGE), grid.pixels(prob.points(prob.mu)[0]),
+                           margin_px)
+        ok = np.isfinite(val).all(axis=1)
+        if not ok.any():
+            return None
+        return cls(est, sample, grid, idx[ok].astype(int), sh[ok].astype(float), p0[ok], v[ok], p1[ok])
+
+    def points(self, x: np.ndarray):
+        """Curve points (n, T, 2) at shapes ``x`` (n,) and their derivatives in k (n, T, 2)."""
+        wt = (np.clip(x, 0.0, CORNER_K_MAX) * self.sin_half)[:, None, None]
+        t = self.t
+        b0, b1, b2 = (1 - t) ** 2, 2 * wt * t * (1 - t), t ** 2
+        S = b0 + b1 + b2
+        B = (b0 * self.p0 + b1 * self.v + b2 * self.p1) / S
+        dB = self.sin_half[:, None, None] * 2 * t * (1 - t) * (self.v - B) / S
+        return B, dB
+
+    def _eval(self, x: np.ndarray, smooth: bool):
+        B, dB = self.points(x)
+        fid = np.full(B.shape[:2], EDGE)
+        val, dc, dr = self.sample(fid, self.grid.pixels(B.reshape(-1, 2)).reshape(B.shape))
+        d, gc, gr = self.est._dist(fid, val, dc, dr, smooth=smooth)
+        g_xy = np.stack([gc, gr], axis=-1) @ self.grid.A
+        return d, np.einsum("ntk,ntk->n", g_xy, dB)
+
+    def __call__(self, x: np.ndarray):
+        d, g = self._eval(x, smooth=True)
+        e = x - self.mu
+        cost = self.w_like * d.sum() + 0.5 * self.w_prior * np.sum(e * e / self.var)
+        return float(cost), self.w_like * g + self.w_prior * e / self.var
+
+    def delta(self, x: np.ndarray) -> np.ndarray:
+        return self._eval(x, smooth=False)[0].mean(axis=1)
+
+    def solve(self):
+        return _solve(self, self.mu.copy(), self.lo, self.hi, self.est.params)

@@ -35,6 +35,16 @@ Intersection corners (ours, beyond the thesis, whose model joins ports by straig
 ``fit_corner_round`` picks the one model constant ``corner_round`` (src.estimators.hdmap_render:
 0 = chords, 1 = circular arcs tangent to both road boundaries) from ``CORNER_GRID`` that gives the
 highest mean road-region IoU over the given fits (the prior uses its training maps' fits).
+Per corner (``fit_hd_map(corners=True)``, ours, beyond the thesis; the model's per-corner mode,
+src.estimators.hdmap_model): after the ports, each corner's k is chosen from ``CORNER_FIT_GRID``
+(0 .. CORNER_K_MAX) by the road-region IoU against the GT in a window around that corner (the
+bounding box of its two port ends and its control point V, ``CORNER_FIT_MARGIN_M`` wider, raster
+``CORNER_FIT_RES_M``), the node's other corners at their current values (``CORNER_FIT_SWEEPS``
+coordinate-ascent sweeps from ``CORNER_FIT_INIT``). A corner is measured when its IoU over the
+grid varies by more than ``CORNER_FIT_MIN_RANGE`` (a corner drawn as a chord whatever its k, e.g.
+the straight side of a T-junction, is not); ties go to the smaller k; an unmeasured corner gets
+the median of the map's measured ones. ``fit_corners`` takes any GT region (a callable), so a
+known-answer test can give it a rendered map with known corners.
 
 Unmeasured parameters get values interpolated along the edge from measured knots (else a
 nominal ``NOMINAL_LANE_WIDTH_M`` layout) so that the fitted map renders everywhere; ``measured``
@@ -57,8 +67,14 @@ from src.data.maps.hd_raster import (
     world_to_pixel,
 )
 from src.data.maps.sd_map import SDMap, resample_polyline
-from src.estimators.hdmap_model import KNOT_DIST_M, HDMapModel
-from src.estimators.hdmap_render import RenderedMap, render
+from src.estimators.hdmap_model import CORNER_K_MAX, KNOT_DIST_M, HDMapModel
+from src.estimators.hdmap_render import (
+    RenderedMap,
+    corner_control,
+    corner_geometry,
+    intersection_ring,
+    render,
+)
 
 REACH_M = 20.0              # ours: half length of a knot's normal line (> 8 m SD error + half a wide road)
 GAP_M = 0.5                 # ours: lanes closer than this belong to one road surface
@@ -75,6 +91,12 @@ PORT_RES_M = 0.5            # ours: raster cell of the port refinement IoU
 PORT_SWEEPS = 2             # ours: coordinate-ascent sweeps over a node's ports
 PORT_FITS = ("geometric", "region")
 CORNER_GRID = (0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 1.0, 1.25, 1.5)   # ours: candidate corner shapes
+CORNER_FIT_GRID = tuple(np.round(np.arange(0.0, CORNER_K_MAX + 1e-9, 0.125), 3))   # ours: per-corner candidates
+CORNER_FIT_MARGIN_M = 1.0   # ours: the per-corner window beyond the corner's triangle
+CORNER_FIT_RES_M = 0.2      # ours: raster cell of the per-corner fit
+CORNER_FIT_SWEEPS = 2       # ours: coordinate-ascent sweeps over a node's corners
+CORNER_FIT_INIT = 0.25      # ours: start value of every corner (the global fit's k)
+CORNER_FIT_MIN_RANGE = 0.002   # ours: IoU range over the grid below this = the corner is not measured
 
 
 @dataclass
@@ -334,14 +356,78 @@ def _refine_ports(model: HDMapModel, hd: HDMap, theta: np.ndarray, measured: np.
     return {"port_refine_nodes": len(gains), "port_refine_iou_gain_mean": float(np.mean(gains)) if gains else 0.0}
 
 
+def gt_region_fn(hd: HDMap):
+    """(centre, shape, resolution) -> bool GT drivable raster of ``hd`` (axis-aligned), for ``fit_corners``."""
+    labeller = LabelRasterizer(hd)
+    return lambda centre, shape, res: labeller.labels(centre, 0.0, shape, res) != BACKGROUND
+
+
+def fit_corners(model: HDMapModel, theta: np.ndarray, measured: np.ndarray, region, grid=CORNER_FIT_GRID) -> dict:
+    """Each corner's k (in ``theta``, per-corner mode) best matching the GT drivable region
+    ``region(centre, shape, resolution)`` around it (module doc); marks the measured ones."""
+    if not model.corner_params:
+        raise ValueError("fit_corners: the model has no corner parameters; expected HDMapModel(corner_params=True)")
+    grid = sorted({float(k) for k in grid})
+    theta[[c.param for c in model.corners]] = CORNER_FIT_INIT
+    windows = {}
+    static = render(model, theta, corner_round=0.0)   # roads (k does not move them) and other nodes' rings
+    for c in model.corners:
+        ctl = corner_control(*corner_geometry(model, theta, c))
+        if ctl is None:
+            continue
+        p0, _, p1, _ = corner_geometry(model, theta, c)
+        pts = np.stack([p0, ctl[0], p1])
+        lo, hi = pts.min(axis=0) - CORNER_FIT_MARGIN_M, pts.max(axis=0) + CORNER_FIT_MARGIN_M
+        centre = 0.5 * (lo + hi)
+        shape = (int(np.ceil((hi[0] - lo[0]) / CORNER_FIT_RES_M)), int(np.ceil((hi[1] - lo[1]) / CORNER_FIT_RES_M)))
+        gt = region(centre, shape, CORNER_FIT_RES_M)
+        rings = [r for r, n in zip(static.intersections, static.intersection_nodes) if n != c.node] + static.roads
+        rings = [r for r in rings if np.all(r.max(axis=0) >= lo) and np.all(r.min(axis=0) <= hi)]
+        base = fill_polygons(shape, [world_to_pixel(r, centre, 0.0, shape, CORNER_FIT_RES_M) for r in rings])
+        windows[c.index] = (gt, base, centre, shape)
+    by_node: dict[int, list] = {}
+    for c in model.corners:
+        if c.index in windows:
+            by_node.setdefault(c.node, []).append(c)
+    ranges = {}
+    for node, corners in by_node.items():
+        ks = {c.left_of: theta[c.param] for c in model.corners if c.node == node}
+        for _ in range(CORNER_FIT_SWEEPS):
+            changed = False
+            for c in corners:
+                gt, base, centre, shape = windows[c.index]
+                ious = []
+                for k in grid:
+                    ks[c.left_of] = k
+                    ring = intersection_ring(model, theta, node, ks)
+                    est = base | fill_polygons(shape, [world_to_pixel(ring, centre, 0.0, shape, CORNER_FIT_RES_M)])
+                    union = np.count_nonzero(gt | est)
+                    ious.append(np.count_nonzero(gt & est) / union if union else 1.0)
+                ious = np.array(ious)
+                best = grid[int(np.flatnonzero(ious >= ious.max() - 1e-12)[0])]
+                changed |= best != theta[c.param]
+                theta[c.param] = ks[c.left_of] = best
+                ranges[c.index] = float(np.ptp(ious))
+            if not changed:
+                break
+    for c in model.corners:
+        measured[c.param] = ranges.get(c.index, 0.0) > CORNER_FIT_MIN_RANGE
+    idx = np.array([c.param for c in model.corners], dtype=int)
+    if idx.size:
+        m = measured[idx]
+        theta[idx[~m]] = float(np.median(theta[idx[m]])) if m.any() else CORNER_FIT_INIT
+    return {"corners": len(model.corners), "corners_measured": int(measured[idx].sum()) if idx.size else 0}
+
+
 def fit_hd_map(hd: HDMap, sd: SDMap, knot_dist: float = KNOT_DIST_M, iou_resolution_m: float = IOU_RESOLUTION_M,
-               name: str = "", ports: str = "geometric") -> FitResult:
+               name: str = "", ports: str = "geometric", corners: bool = False) -> FitResult:
     """The model of ``sd`` whose parameters best reproduce ``hd`` (module doc), with its road-region IoU.
 
-    ``ports``: "geometric" (the GT road ends) or "region" (refined for the rendered region, module doc)."""
+    ``ports``: "geometric" (the GT road ends) or "region" (refined for the rendered region, module doc).
+    ``corners``: the per-corner model (one fitted k per intersection corner, module doc)."""
     if ports not in PORT_FITS:
         raise ValueError(f"fit_hd_map: ports={ports!r}; expected one of {PORT_FITS}")
-    model = HDMapModel(sd, knot_dist)
+    model = HDMapModel(sd, knot_dist, corner_params=corners)
     theta = np.zeros(model.n_params)
     measured = np.zeros(model.n_params, bool)
     roads = edge_roads(hd, sd)
@@ -350,6 +436,8 @@ def fit_hd_map(hd: HDMap, sd: SDMap, knot_dist: float = KNOT_DIST_M, iou_resolut
     _fill_knots(model, theta, measured)
     n_ports = _fit_ports(model, hd, sd, roads, xmatch, theta, measured)
     refine = _refine_ports(model, hd, theta, measured) if ports == "region" else {}
+    if corners:
+        refine.update(fit_corners(model, theta, measured, gt_region_fn(hd)))
     model = model.copy_values(theta, np.zeros(model.n_params))
     iou = road_region_iou(hd, render(model), iou_resolution_m) if iou_resolution_m else float("nan")
     knots = model.groups_union((0, 1))

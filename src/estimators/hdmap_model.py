@@ -31,10 +31,18 @@ vectorised access it needs: index groups per type, the rendering X(theta) of kno
 base + theta * normal, and the port lines (src.estimators.hdmap_render).
 
 Intersection corners (ours, beyond the thesis, which joins ports by straight lines; 4.4.3 names
-that as a limit): ``corner_round`` k >= 0 is one model constant, not a parameter of Theta, that
-shapes every corner between consecutive ports (src.estimators.hdmap_render: 0 = the thesis's
-straight chords, the default; 1 = circular arcs tangent to both road boundaries). The MapLite prior
-fits it on the training maps and sets it (src.estimators.hdmap_prior); the estimator never moves it.
+that as a limit): each corner between consecutive ports is drawn with a shape k >= 0
+(src.estimators.hdmap_render: 0 = the thesis's straight chords; 1 = circular arcs tangent to both
+road boundaries). Two modes:
+- global (the default, ``corner_params=False``): ``corner_round`` is one model constant, not in
+  Theta, shared by every corner (the MapLite prior fits it, src.estimators.hdmap_prior; the
+  estimator never moves it);
+- per corner (``corner_params=True``, ours, beyond the thesis, issue 7): Theta gets one
+  parameter of type ``corner`` per pair of consecutive ports (counter-clockwise) of each
+  intersection of >= 3 ports, appended after every other parameter (so the other types keep their
+  indices), bounded to [0, ``CORNER_K_MAX``] when rendered. ``corners`` lists them; their feature
+  is the SD angle between the two ports' bearings (rad; ~ the corner's angle phi). The prior
+  regresses their mean / variance and the estimator moves them; ``corner_round`` is then unused.
 
 Nominal lateral coordinates (features for the prior, src.estimators.hdmap_prior): a two-way road's
 SD line is its centre divider (derive_sd_map, OSM), so the right boundary lies ``lanes_forward``
@@ -55,14 +63,18 @@ KNOT_DIST_M = 5.0          # ours: thesis 4.3.1 names knot_dist without a value
 TANGENT_HALF_M = 1.0       # ours: half window of the knot tangent (smooths OSM vertices)
 PORT_DIRECTION_M = 10.0    # ours: arc length at which a port's angular order around its node is read
 
-TYPES = ("rb", "lb", "line", "port_d", "port_a", "port_r", "port_l")
-RB, LB, LINE, PORT_D, PORT_A, PORT_R, PORT_L = range(len(TYPES))
+CORNER_K_MAX = 2.0         # ours: per-corner shapes are bounded to [0, this] (2 = close to the sharp corner)
+
+TYPES = ("rb", "lb", "line", "port_d", "port_a", "port_r", "port_l", "corner")
+RB, LB, LINE, PORT_D, PORT_A, PORT_R, PORT_L, CORNER = range(len(TYPES))
 KNOT_TYPES = (RB, LB, LINE)
 PORT_TYPES = (PORT_D, PORT_A, PORT_R, PORT_L)
-# Table 4.1: the distance transform each parameter type is scored against
+# Table 4.1: the distance transform each parameter type is scored against (corner: ours, the
+# road-region edge, src.estimators.hdmap_estimator)
 TYPE_CLASS = {"rb": "road", "lb": "road", "line": "lane_line", "port_d": "intersection",
-              "port_a": "intersection", "port_r": "intersection", "port_l": "intersection"}
-TYPE_UNIT = {"rb": "m", "lb": "m", "line": "m", "port_d": "m", "port_a": "rad", "port_r": "m", "port_l": "m"}
+              "port_a": "intersection", "port_r": "intersection", "port_l": "intersection", "corner": "road"}
+TYPE_UNIT = {"rb": "m", "lb": "m", "line": "m", "port_d": "m", "port_a": "rad", "port_r": "m", "port_l": "m",
+             "corner": "1"}
 
 
 class HDModelError(ValueError):
@@ -143,6 +155,19 @@ class Port:
     degree: int
 
 
+@dataclass(frozen=True)
+class Corner:
+    """The intersection corner from the left end of port ``left_of`` to the right end of the next
+    port ``right_of`` (counter-clockwise, looking out), shape parameter ``param`` (per-corner mode)."""
+
+    index: int
+    node: int
+    left_of: int
+    right_of: int
+    param: int
+    angle: float                        # SD angle between the two ports' bearings (rad), the prior's feature
+
+
 def nominal_layout(lanes_forward: int, lanes_backward: int) -> tuple[float, float, np.ndarray]:
     """(lanes right of the SD line, lanes left of it, (L,) lateral coordinate of each lane line), in lanes."""
     f, b = int(lanes_forward), int(lanes_backward)
@@ -175,15 +200,18 @@ class HDMapModel:
     ``lane_counts`` (edge id -> (forward, backward)) overrides the SD edges' counts; an edge whose
     count is unknown (None or no forward lane) and has no override is an error here (the prior's
     ``model_for`` fills it with its default and says so). ``corner_round``: the intersection
-    corners' shape (module doc; 0 = straight chords).
+    corners' shape (module doc; 0 = straight chords) in the global mode; ``corner_params``: one
+    ``corner`` parameter per intersection corner in Theta instead (module doc).
     """
 
     def __init__(self, sd: SDMap, knot_dist: float = KNOT_DIST_M,
-                 lane_counts: dict[int, tuple[int, int]] | None = None, corner_round: float = 0.0):
+                 lane_counts: dict[int, tuple[int, int]] | None = None, corner_round: float = 0.0,
+                 corner_params: bool = False):
         if not np.isfinite(knot_dist) or knot_dist <= 0:
             raise HDModelError(f"knot_dist: {knot_dist}; expected a positive distance in metres")
         self.sd = sd
         self.corner_round = check_corner_round(corner_round)
+        self.corner_params = bool(corner_params)
         self.knot_dist = float(knot_dist)
         self.degree = sd.degree()
         lane_counts = dict(lane_counts or {})
@@ -246,6 +274,27 @@ class HDMapModel:
             self.edges[e.id] = EdgeKnots(e.id, (f, b), s, fr.point(s), normal, rb, lb, lines, coord, right, left,
                                          (port_at.get((e.id, 0), -1), port_at.get((e.id, 1), -1)))
 
+        # intersections: ports in counter-clockwise order of their outward direction
+        self.intersections: dict[int, list[int]] = {}
+        for p in self.ports:
+            self.intersections.setdefault(p.node, []).append(p.index)
+        for node, idx in self.intersections.items():
+            # counter-clockwise from the node's first port: the same order in any frame
+            ang = [(self._port_bearing(self.ports[i]) - self._port_bearing(self.ports[idx[0]])) % (2 * np.pi)
+                   for i in idx]
+            self.intersections[node] = [i for _, i in sorted(zip(ang, idx))]
+
+        # per-corner shapes (module doc): appended after every other parameter
+        self.corners: list[Corner] = []
+        if self.corner_params:
+            for node, order in self.intersections.items():
+                if len(order) < 3:
+                    continue
+                for i, j in zip(order, order[1:] + order[:1]):
+                    gap = float((self._port_bearing(self.ports[j]) - self._port_bearing(self.ports[i])) % (2 * np.pi))
+                    k = add(CORNER, feat=gap)
+                    self.corners.append(Corner(len(self.corners), node, i, j, k, gap))
+
         self.ptype = np.array(ptype, dtype=np.int8)
         self.p_edge = np.array(p_edge, dtype=int)
         self.p_knot = np.array(p_knot, dtype=int)
@@ -255,6 +304,10 @@ class HDMapModel:
         self.p_degree = np.zeros(len(ptype), dtype=int)
         for p in self.ports:
             self.p_degree[list(p.params)] = p.degree
+        self.p_corner = np.full(len(ptype), -1, dtype=int)
+        for c in self.corners:
+            self.p_corner[c.param] = c.index
+            self.p_degree[c.param] = self.degree[c.node]
         self.groups = {name: np.flatnonzero(self.ptype == t) for t, name in enumerate(TYPES)}
         self.mean = np.zeros(len(ptype))
         self.var = np.ones(len(ptype))
@@ -269,15 +322,6 @@ class HDMapModel:
                 self.base[ek.lines] = ek.base[:, None, :]
                 self.normal[ek.lines] = ek.normal[:, None, :]
 
-        # intersections: ports in counter-clockwise order of their outward direction
-        self.intersections: dict[int, list[int]] = {}
-        for p in self.ports:
-            self.intersections.setdefault(p.node, []).append(p.index)
-        for node, idx in self.intersections.items():
-            # counter-clockwise from the node's first port: the same order in any frame
-            ang = [(self._port_bearing(self.ports[i]) - self._port_bearing(self.ports[idx[0]])) % (2 * np.pi)
-                   for i in idx]
-            self.intersections[node] = [i for _, i in sorted(zip(ang, idx))]
         self.roads = self._road_chains()
 
     # ---- structure helpers -----------------------------------------------------------------
@@ -411,14 +455,23 @@ class HDMapModel:
         return np.flatnonzero(np.isin(self.ptype, list(types)))
 
     def anchors(self, theta=None) -> np.ndarray:
-        """(P, 2) map-frame point each parameter is tied to: knot point, or its port's centre."""
+        """(P, 2) map-frame point each parameter is tied to: knot point, its port's centre, or (a
+        corner) the middle of the chord between its two port ends."""
         theta = self.check_theta(theta)
         out = self.base.copy()
         if self.ports:
-            c = self.port_geometry(theta)["centre"]
+            g = self.port_geometry(theta)
             ports = self.p_port >= 0
-            out[ports] = c[self.p_port[ports]]
+            out[ports] = g["centre"][self.p_port[ports]]
+            for c in self.corners:
+                out[c.param] = 0.5 * (g["left"][c.left_of] + g["right"][c.right_of])
         return out
+
+    def corner_values(self, theta=None) -> np.ndarray:
+        """(n_corners,) the corners' shapes k at ``theta``, clipped to [0, CORNER_K_MAX] (per-corner mode)."""
+        theta = self.check_theta(theta)
+        idx = np.array([c.param for c in self.corners], dtype=int)
+        return np.clip(theta[idx], 0.0, CORNER_K_MAX)
 
     def in_view(self, pose, half_extent, theta=None, margin: float = 0.0) -> np.ndarray:
         """(P,) bool: parameters whose anchor lies in the rectangle |x| <= hx - margin, |y| <= hy - margin
@@ -439,5 +492,6 @@ class HDMapModel:
 
     def transformed_basemap(self, x: float, y: float, yaw: float) -> HDMapModel:
         """The same Theta on the SD map moved by (x, y, yaw): the rendered geometry moves with it."""
-        out = HDMapModel(self.sd.transformed(x, y, yaw), self.knot_dist, self.lane_counts, self.corner_round)
+        out = HDMapModel(self.sd.transformed(x, y, yaw), self.knot_dist, self.lane_counts, self.corner_round,
+                         self.corner_params)
         return out.copy_values(self.mean, self.var)

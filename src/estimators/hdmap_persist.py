@@ -21,6 +21,11 @@ Loading against the prior model of the next traversal (``load_posterior(path, pr
   another ``knot_dist`` or ``epsg``, malformed arrays, or no SD edge in common ("made for another
   SD map").
 
+Per-corner shapes (ours, beyond the thesis; src.estimators.hdmap_model's per-corner mode): a
+``corner`` parameter is stored with ``port`` = the port at its start (the left end of that port)
+and ``knot`` = the port at its end (edge / line -1), and reused where both ports match (as ports
+do). A prior model of the other corner mode has another layout: only the shared types are reused.
+
 Ours: an edge traversed the other way round (u and v swapped) is not matched; a knot at an edge end
 whose node changed between joint and non-joint keeps its offset along the new (joint-averaged)
 normal.
@@ -35,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from src.estimators.hdmap_model import PORT_TYPES, TYPES, HDMapModel
+from src.estimators.hdmap_model import CORNER, KNOT_TYPES, PORT_TYPES, TYPES, HDMapModel
 from src.utils.json_files import check_header, read_json_file
 
 FORMAT, VERSION = "maplite_hdmap_posterior", 1
@@ -111,7 +116,10 @@ def _param_keys(ptype, p_edge, p_knot, p_line, p_port, edge_keys: dict, ports: l
     end, node key, type)."""
     keys = []
     for t, e, k, j, p in zip(ptype, p_edge, p_knot, p_line, p_port):
-        if t in PORT_TYPES:
+        if t == CORNER:   # p: the port at its start, k: the port at its end (module doc)
+            (n0, e0, d0), (_, e1, d1) = ports[p], ports[k]   # both ports at one node
+            keys.append(("corner", node_keys[n0], edge_keys[e0], d0, edge_keys[e1], d1))
+        elif t in PORT_TYPES:
             node, edge, end = ports[p]
             keys.append(("port", edge_keys[edge], end, node_keys[node], t))
         else:
@@ -119,12 +127,21 @@ def _param_keys(ptype, p_edge, p_knot, p_line, p_port, edge_keys: dict, ports: l
     return keys
 
 
+def _layout(model: HDMapModel) -> dict[str, list[int]]:
+    """The file's ``params`` lists of the model (corners encoded as in the module doc)."""
+    port, knot = model.p_port.copy(), model.p_knot.copy()
+    for c in model.corners:
+        port[c.param], knot[c.param] = c.left_of, c.right_of
+    return {"type": model.ptype.tolist(), "edge": model.p_edge.tolist(), "knot": knot.tolist(),
+            "line": model.p_line.tolist(), "port": port.tolist()}
+
+
 def _model_keys(model: HDMapModel, st: dict) -> list:
     ek = {e["id"]: e["key"] for e in st["edges"]}
     nk = {n["id"]: n["key"] for n in st["nodes"]}
     ports = [(p.node, p.edge, p.end) for p in model.ports]
-    return _param_keys(model.ptype.tolist(), model.p_edge.tolist(), model.p_knot.tolist(), model.p_line.tolist(),
-                       model.p_port.tolist(), ek, ports, nk)
+    lay = _layout(model)
+    return _param_keys(lay["type"], lay["edge"], lay["knot"], lay["line"], lay["port"], ek, ports, nk)
 
 
 # ---- save ----------------------------------------------------------------------------------
@@ -133,8 +150,7 @@ def posterior_to_json(model: HDMapModel, provenance: dict | None = None) -> dict
     model.check_theta(model.var, "var")
     return {"format": FORMAT, "version": VERSION, **structure(model),
             "ports": [{"node": int(p.node), "edge": int(p.edge), "end": int(p.end)} for p in model.ports],
-            "params": {"type": model.ptype.tolist(), "edge": model.p_edge.tolist(), "knot": model.p_knot.tolist(),
-                       "line": model.p_line.tolist(), "port": model.p_port.tolist()},
+            "params": _layout(model),
             "mean": model.mean.tolist(), "var": model.var.tolist(), "provenance": provenance or {}}
 
 
@@ -172,7 +188,8 @@ def _validate(data, where: str) -> int:
             raise bad(f"params.{k}", f"{type(v).__name__} of {len(v) if isinstance(v, list) else '?'}",
                       f"a list of {n} ints")
     if any(not 0 <= t < len(TYPES) for t in params["type"]):
-        raise bad("params.type", "values outside 0..6", f"type codes 0..{len(TYPES) - 1} ({', '.join(TYPES)})")
+        raise bad("params.type", f"values outside 0..{len(TYPES) - 1}",
+                  f"type codes 0..{len(TYPES) - 1} ({', '.join(TYPES)})")
     for fld in ("mean", "var"):
         v = data[fld]
         try:
@@ -190,7 +207,14 @@ def _validate(data, where: str) -> int:
         ports = [(int(p["node"]), int(p["edge"]), int(p["end"])) for p in data["ports"]]
     except (TypeError, KeyError, ValueError) as exc:
         raise bad("edges/nodes/ports", f"malformed ({exc})", "lists of objects with id / key and node / edge / end")
-    for t, e, p in zip(params["type"], params["edge"], params["port"]):
+    for t, e, p, k in zip(params["type"], params["edge"], params["port"], params["knot"]):
+        if t == CORNER:
+            for q in (p, k):
+                if not 0 <= q < len(ports):
+                    raise bad("params.port/knot", q, f"a corner's port indices 0..{len(ports) - 1}")
+                if ports[q][1] not in edges or ports[q][0] not in nodes:
+                    raise bad("ports", ports[q], "node and edge ids listed in 'nodes' / 'edges'")
+            continue
         if t in PORT_TYPES and not 0 <= p < len(ports):
             raise bad("params.port", p, f"a port index 0..{len(ports) - 1}")
         if t in PORT_TYPES and (ports[p][1] not in edges or ports[p][0] not in nodes):
@@ -212,9 +236,7 @@ def apply_posterior(data: dict, prior_model: HDMapModel, where: str = "posterior
     st = structure(prior_model)
     mean, var = np.asarray(data["mean"], float), np.asarray(data["var"], float)
     p = data["params"]
-    same_layout = (len(mean) == prior_model.n_params and p["type"] == prior_model.ptype.tolist()
-                   and p["edge"] == prior_model.p_edge.tolist() and p["knot"] == prior_model.p_knot.tolist()
-                   and p["line"] == prior_model.p_line.tolist() and p["port"] == prior_model.p_port.tolist())
+    same_layout = len(mean) == prior_model.n_params and p == _layout(prior_model)
     if data["sd_key"] == st["sd_key"] and same_layout:
         rep = ReuseReport(where, True, prior_model.n_params, prior_model.n_params,
                           edges_reused=sorted(prior_model.edges), ports_reused=len(prior_model.ports),
@@ -236,7 +258,7 @@ def apply_posterior(data: dict, prior_model: HDMapModel, where: str = "posterior
             f"{len(st['edges'])} of this map)")
     new_mean, new_var = prior_model.mean.copy(), prior_model.var.copy()
     new_mean[hit], new_var[hit] = mean[src[hit]], var[src[hit]]
-    knot_hit = hit & (prior_model.p_port < 0)
+    knot_hit = hit & np.isin(prior_model.ptype, KNOT_TYPES)
     edges_reused = sorted({int(e) for e in prior_model.p_edge[knot_hit]})
     port_hit = hit & (prior_model.p_port >= 0)
     rep = ReuseReport(where, False, int(hit.sum()), prior_model.n_params, edges_reused=edges_reused,

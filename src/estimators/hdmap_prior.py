@@ -10,6 +10,7 @@ then, per parameter type, regress the measured values on a feature of the SD map
              crossing road is)
     port_a   none                                                       degree D
     port_r/l nominal lanes on that side of the SD line, looking out    -
+    corner   SD angle between the corner's two port bearings (rad)      -   (optional, below)
 
 Mean: least squares mu(x) = a + b x (b = 0 when x takes one value). Variance "from the squared
 residuals" (thesis): ours, a regression of the squared residuals r^2 = v0 + v1 x^2 with
@@ -31,10 +32,18 @@ every corner of the model's intersections (src.estimators.hdmap_render; 0 = the 
 chords, 1 = circular arcs), is not a parameter of Theta: ``fit_prior_from_files`` picks it from
 the training fits (src.estimators.hdmap_fit.fit_corner_round, highest fit IoU), or takes a given
 value; ``model_for`` sets it on every model.
+Per-corner shapes (ours, beyond the thesis, issue 7): with ``corner_params=True`` the training
+fits carry one fitted k per corner (src.estimators.hdmap_fit.fit_corners) and the prior regresses
+the type ``corner`` like the others, on the corner's SD angle when that lowers the mean squared
+residual by at least ``CORNER_FEATURE_GAIN`` (else a constant: b = v1 = 0); ``model_for`` then
+builds per-corner models (src.estimators.hdmap_model), means clipped to [0, CORNER_K_MAX], and the
+estimator moves them. A file without the type (written before it existed, or fitted with
+``corner_params=False``) builds global-k models exactly as before; ``model_for(sd, corner_params=False)``
+forces that too (the benchmark's numeric ``corner_round``).
 
 File: JSON (``save`` / ``load``), ``format`` "maplite_prior", ``version`` 1, the knot distance,
 the default lane counts, per type the feature, grouping and per group {mean: [a, b],
-var: [v0, v1], n}, ``corner_round`` (optional: a file without it, written before it existed,
+var: [v0, v1], n} (the type ``corner`` optional), ``corner_round`` (optional: a file without it, written before it existed,
 reads as 0 = chords), and the fit's provenance (maps, perturbation, seeds, port fit, fit IoU per
 map, the corner fit's IoU per candidate).
 """
@@ -53,6 +62,7 @@ from scipy.optimize import nnls
 from src.data.maps.sd_map import SDMap
 from src.estimators.hdmap_fit import PORT_MAX_FRAC
 from src.estimators.hdmap_model import (
+    CORNER_K_MAX,
     TYPES,
     HDMapModel,
     check_corner_round,
@@ -65,8 +75,10 @@ VAR_FLOOR = 1e-4            # ours: m^2 / rad^2; keeps every Gaussian proper
 MIN_GROUP = 3               # ours: distinct training intersections a degree group needs for its own fit
 TRIM_SIGMA = 3.0            # ours: residuals beyond this many robust sigmas do not move the mean
 FEATURES = {"rb": "lanes_right", "lb": "lanes_left", "line": "line_coordinate", "port_d": "cross_lanes",
-            "port_a": "none", "port_r": "lanes_right", "port_l": "lanes_left"}
+            "port_a": "none", "port_r": "lanes_right", "port_l": "lanes_left", "corner": "corner_angle"}
 BY_DEGREE = {"port_d", "port_a"}
+OPTIONAL_TYPES = {"corner"}  # ours: a prior may lack them (the model's global corner mode)
+CORNER_FEATURE_GAIN = 0.1    # ours: the corner angle is used when it cuts the mean squared residual by this share
 
 
 class PriorFormatError(ValueError):
@@ -148,8 +160,18 @@ class MapLitePrior:
     corner_round: float = 0.0                   # intersection-corner shape (module doc); 0 = chords
 
     # ---- building the prior model of an SD map --------------------------------------------
-    def model_for(self, sd: SDMap) -> tuple[HDMapModel, list[str]]:
-        """The MapLite Prior of ``sd``: its HD map model with prior means and variances, and warnings."""
+    @property
+    def has_corner_params(self) -> bool:
+        """The prior holds the per-corner type (module doc)."""
+        return "corner" in self.types
+
+    def model_for(self, sd: SDMap, corner_params: bool | None = None) -> tuple[HDMapModel, list[str]]:
+        """The MapLite Prior of ``sd``: its HD map model with prior means and variances, and warnings.
+        ``corner_params``: per-corner shapes in Theta (None: when the prior holds that type)."""
+        corner_params = self.has_corner_params if corner_params is None else bool(corner_params)
+        if corner_params and not self.has_corner_params:
+            raise PriorFormatError("model_for(corner_params=True): the prior has no 'corner' type; refit it with "
+                                   "`python train.py model=maplite_prior model.fit.corner_params=true`")
         warnings: list[str] = []
         counts = {}
         for e in sd.edges:
@@ -159,7 +181,7 @@ class MapLitePrior:
                 warnings.append(f"SD edge {e.id}: no lane count (lanes_forward={e.lanes_forward}, "
                                 f"lanes_backward={e.lanes_backward}); using the prior's {key} default "
                                 f"{counts[e.id][0]}+{counts[e.id][1]} lanes")
-        model = HDMapModel(sd, self.knot_dist, counts, self.corner_round)
+        model = HDMapModel(sd, self.knot_dist, counts, self.corner_round, corner_params)
         mean, var = np.zeros(model.n_params), np.ones(model.n_params)
         for name in TYPES:
             idx = model.groups[name]
@@ -174,6 +196,8 @@ class MapLitePrior:
                     warnings.append(f"{name}: intersection degree {D} (SD nodes {nodes}) never seen in training; "
                                     f"using degree {near}")
                 mean[sel], var[sel] = reg.predict(model.feature[sel])
+        corners = model.groups["corner"]
+        mean[corners] = np.clip(mean[corners], 0.0, CORNER_K_MAX)
         self._unfold_ports(model, mean)   # part of the prior's definition (module doc), not a fallback
         return model.copy_values(mean, var), warnings
 
@@ -242,6 +266,8 @@ class MapLitePrior:
         types = {}
         for name in TYPES:
             t = types_in.get(name)
+            if t is None and name in OPTIONAL_TYPES:
+                continue
             if not isinstance(t, dict):
                 raise bad(f"types.{name}", t, "an object {feature, by_degree, groups}")
             groups_in = t.get("groups")
@@ -276,17 +302,36 @@ class MapLitePrior:
         return out
 
 
+def _regress_corner(x, y) -> tuple[Regression, dict]:
+    """The corner type: on the corner angle when that helps enough, else a constant (module doc);
+    and the comparison (for the provenance)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    lin, const = regress(x, y), regress(np.zeros_like(x), y)
+    mse = [float(np.mean((y - r.predict(xx)[0]) ** 2)) for r, xx in ((lin, x), (const, np.zeros_like(x)))]
+    use = mse[0] <= (1.0 - CORNER_FEATURE_GAIN) * mse[1]
+    info = {"mse_angle": round(mse[0], 5), "mse_constant": round(mse[1], 5), "feature": "corner_angle" if use else "none",
+            "k_quartiles": [round(float(q), 3) for q in np.percentile(y, [25, 50, 75])]}
+    return (lin if use else const), info
+
+
 def fit_prior(fits, provenance: dict | None = None, corner_round: float = 0.0) -> MapLitePrior:
     """Regress the MapLite prior from ``hdmap_fit.FitResult``s of the training maps (measured values
-    only); ``corner_round``: the models' corner shape (module doc)."""
+    only); ``corner_round``: the models' corner shape (module doc). Fits of per-corner models
+    (``fit_hd_map(corners=True)``) also give the type ``corner``."""
     fits = list(fits)
     if not fits:
         raise ValueError("fit_prior: no fitted maps; expected at least one FitResult of a training map")
     kd = {f.model.knot_dist for f in fits}
     if len(kd) != 1:
         raise ValueError(f"fit_prior: fits use knot_dist {sorted(kd)}; expected one value")
+    with_corners = {f.model.corner_params for f in fits}
+    if len(with_corners) != 1:
+        raise ValueError("fit_prior: some fits have per-corner parameters and some not; expected one kind")
+    with_corners = with_corners.pop()
     types = {}
     for t, name in enumerate(TYPES):
+        if name == "corner" and not with_corners:
+            continue
         xs, ys, ds, nodes = [], [], [], []
         for f in fits:
             m = f.model
@@ -298,7 +343,12 @@ def fit_prior(fits, provenance: dict | None = None, corner_round: float = 0.0) -
         x, y, d = np.concatenate(xs), np.concatenate(ys), np.concatenate(ds)
         if not len(x):
             raise ValueError(f"fit_prior: no measured {name} parameter in the training fits")
-        groups = {"all": regress(x, y)}
+        if name == "corner":
+            reg, info = _regress_corner(x, y)
+            groups = {"all": reg}
+            provenance = {**(provenance or {}), "corner_regression": info}
+        else:
+            groups = {"all": regress(x, y)}
         if name in BY_DEGREE:
             for D in np.unique(d):
                 sel = np.flatnonzero(d == D)
@@ -316,7 +366,8 @@ def fit_prior(fits, provenance: dict | None = None, corner_round: float = 0.0) -
 def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_dist: float = 5.0,
                          perturb_m: float = 8.0, correlation_length_m: float = 50.0, seeds=(0,),
                          report: dict[str, list[str]] | None = None, iou_resolution_m: float = 0.5,
-                         port_fit: str = "geometric", corner_round="fit", corner_grid=None) -> dict:
+                         port_fit: str = "geometric", corner_round="fit", corner_grid=None,
+                         corner_params: bool = False) -> dict:
     """Fit the prior on the ``train`` maps (each SD-derived with every seed), save it to ``out``;
     fit (for information only, never regressed) the maps of ``report`` ({split: [map, ...]}) too.
     ``port_fit``: hdmap_fit.fit_hd_map's ``ports``. ``corner_round``: "fit" (the value of
@@ -340,7 +391,8 @@ def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_
         hd = load_hd_map(maps[name])
         for seed in seeds:
             sd = derive_sd_map(hd, perturb_m, correlation_length_m, seed=int(seed))
-            fit = fit_hd_map(hd, sd, knot_dist, iou_resolution_m, name=name, ports=port_fit if name in train else "geometric")
+            fit = fit_hd_map(hd, sd, knot_dist, iou_resolution_m, name=name, ports=port_fit if name in train else "geometric",
+                             corners=bool(corner_params) and name in train)
             ious.setdefault(name, []).append(round(fit.iou, 4))
             if name in train:
                 fits.append(fit)
@@ -348,6 +400,7 @@ def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_
     provenance = {"train_maps": {m: str(maps[m]) for m in train}, "perturb_m": perturb_m,
                   "correlation_length_m": correlation_length_m, "seeds": [int(s) for s in seeds],
                   "fit_iou": {m: ious[m] for m in train}, "iou_resolution_m": iou_resolution_m, "port_fit": port_fit,
+                  "corner_params": bool(corner_params),
                   "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     if corner_round == "fit":
         corner_round, table = fit_corner_round(pairs, CORNER_GRID if corner_grid is None else corner_grid,
@@ -361,4 +414,5 @@ def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_
         by_split[split] = {m: ious[m] for m in names}
     return {"path": str(path), "bytes": path.stat().st_size, "fit_iou": by_split, "cpu_s": time.process_time() - t0,
             "types": prior.summary(), "default_lanes": prior.default_lanes, "corner_round": prior.corner_round,
-            "corner_fit_iou": provenance.get("corner_fit_iou")}
+            "corner_fit_iou": provenance.get("corner_fit_iou"), "corner_params": prior.has_corner_params,
+            "corner_regression": prior.provenance.get("corner_regression")}

@@ -16,7 +16,11 @@ the next (looking out) are joined by a rational quadratic Bezier tangent to both
 (each boundary's direction read over ``CORNER_TANGENT_M`` from its port): control point V =
 where the two boundaries, extended into the intersection, meet; weight w = k * sin(phi / 2),
 phi = the angle at V; k = ``corner_round``, one model constant (``HDMapModel.corner_round``, not
-in Theta: the prior fits it, src.estimators.hdmap_prior, and the estimator never moves it). With
+in Theta: the prior fits it, src.estimators.hdmap_prior, and the estimator never moves it), or, in
+the per-corner mode (``HDMapModel.corner_params``, ours, beyond the thesis), each corner's own
+``corner`` parameter of Theta, clipped to [0, ``CORNER_K_MAX``] (the prior fits its mean /
+variance, the estimator moves it; ``corner_geometry`` / ``corner_control`` / ``corner_points``
+give the estimator the same curve). With
 equal tangent lengths |V - P0| = |V - P1| = t, k = 1 is the circular arc of radius t tan(phi / 2)
 (a kerb radius); k -> 0 tends to the chord, k > 1 to the sharp corner V. k = 0 draws the thesis's
 straight chords exactly (no extra vertex). A corner falls back to the chord where the tangents do
@@ -39,6 +43,7 @@ import numpy as np
 
 from src.estimators import se2
 from src.estimators.hdmap_model import (
+    CORNER,
     KNOT_TYPES,
     PORT_TYPES,
     HDMapModel,
@@ -96,6 +101,16 @@ def parameter_points(model: HDMapModel, theta=None, idx=None, frame=None,
         line = a[:, None, :] + u[None, :, None] * (b - a)[:, None, :]
         pts.append(line.reshape(-1, 2))
         owner.append(np.repeat(port_pos, port_samples))
+    corner_pos = np.flatnonzero(model.ptype[idx] == CORNER)
+    if corner_pos.size:   # the corner's curve vertices (its chord's middle where it is a chord)
+        ks = model.corner_values(theta)
+        for q in corner_pos:
+            c = model.corners[model.p_corner[idx[q]]]
+            geo = corner_geometry(model, theta, c)
+            v = corner_curve(*geo, float(ks[c.index]))
+            v = v if len(v) else 0.5 * (geo[0] + geo[2])[None]
+            pts.append(v)
+            owner.append(np.full(len(v), q))
     return _to(frame, np.concatenate(pts)), np.concatenate(owner)
 
 
@@ -136,40 +151,70 @@ def _boundary_out(model: HDMapModel, theta: np.ndarray, port: int, side: str) ->
     return v / n if n > 1e-9 else model.frames[p.edge].tangent(s0) * out
 
 
-def corner_curve(p0, u0, p1, u1, k: float) -> np.ndarray:
-    """Inner vertices (N, 2) of the corner from ``p0`` (its road boundary runs out along ``u0``) to
-    ``p1`` (out along ``u1``), shape ``k`` (module doc); (0, 2) = the straight chord."""
+def corner_geometry(model: HDMapModel, theta: np.ndarray, corner, ports: dict | None = None) -> tuple:
+    """(p0, u0, p1, u1) of an ``hdmap_model.Corner`` at ``theta``: the left end of its first port,
+    that boundary's outward direction, the right end of the next port and its direction
+    (``ports``: ``model.port_geometry(theta)`` when already computed)."""
+    g = model.port_geometry(theta) if ports is None else ports
+    return (g["left"][corner.left_of], _boundary_out(model, theta, corner.left_of, "left"),
+            g["right"][corner.right_of], _boundary_out(model, theta, corner.right_of, "right"))
+
+
+def corner_control(p0, u0, p1, u1):
+    """(V, sin(phi / 2), inner vertex count) of the corner from ``p0`` (boundary out along ``u0``) to
+    ``p1`` (out along ``u1``), or None where it falls back to the chord whatever its k (module doc)."""
     p0, u0, p1, u1 = (np.asarray(v, float) for v in (p0, u0, p1, u1))
     chord = p1 - p0
     c = float(np.linalg.norm(chord))
-    if k <= 0 or c < 1e-6:
-        return np.zeros((0, 2))
+    if c < 1e-6:
+        return None
     # V = p0 - a u0 = p1 - b u1 (both boundaries extended back into the intersection)
     m = np.stack([-u0, u1], axis=1)
     det = float(np.linalg.det(m))
     if abs(det) < 1e-9:
-        return np.zeros((0, 2))
+        return None
     a, b = np.linalg.solve(m, chord)
     if a <= 1e-6 or b <= 1e-6 or max(a, b) > CORNER_MAX_LEG * c:
-        return np.zeros((0, 2))
+        return None
     v = p0 - a * u0
     if chord[0] * (v - p0)[1] - chord[1] * (v - p0)[0] <= 0:   # V outside the ring (reflex corner)
-        return np.zeros((0, 2))
+        return None
     phi = float(np.arccos(np.clip(u0 @ u1, -1.0, 1.0)))   # angle at V between V->p0 (= u0) and V->p1 (= u1)
     if phi > CORNER_MAX_ANGLE:
-        return np.zeros((0, 2))
-    w = k * np.sin(0.5 * phi)
-    n = int(np.clip(np.ceil((a + b) / CORNER_STEP_M), 4, 24))
-    t = np.linspace(0.0, 1.0, n + 2)[1:-1, None]
+        return None
+    return v, float(np.sin(0.5 * phi)), int(np.clip(np.ceil((a + b) / CORNER_STEP_M), 4, 24))
+
+
+def corner_points(p0, v, p1, w, t) -> np.ndarray:
+    """Points of the rational quadratic Bezier (p0, V, p1), weight ``w`` at parameters ``t`` (N, 1)."""
     b0, b1, b2 = (1 - t) ** 2, 2 * w * t * (1 - t), t ** 2
     return (b0 * p0 + b1 * v + b2 * p1) / (b0 + b1 + b2)
 
 
+def corner_curve(p0, u0, p1, u1, k: float) -> np.ndarray:
+    """Inner vertices (N, 2) of the corner from ``p0`` (its road boundary runs out along ``u0``) to
+    ``p1`` (out along ``u1``), shape ``k`` (module doc); (0, 2) = the straight chord."""
+    if k <= 0:
+        return np.zeros((0, 2))
+    ctl = corner_control(p0, u0, p1, u1)
+    if ctl is None:
+        return np.zeros((0, 2))
+    v, sin_half, n = ctl
+    t = np.linspace(0.0, 1.0, n + 2)[1:-1, None]
+    return corner_points(np.asarray(p0, float), v, np.asarray(p1, float), k * sin_half, t)
+
+
 def render(model: HDMapModel, theta=None, frame=None, corner_round: float | None = None) -> RenderedMap:
     """Roads, intersections and lane lines of the model at ``theta`` (default its mean), in ``frame``.
-    ``corner_round``: the intersection corners' shape k (module doc), default the model's."""
+    ``corner_round``: one shape k for every intersection corner (module doc); default the model's
+    (its per-corner parameters in the per-corner mode, else its ``corner_round``)."""
     theta = model.check_theta(theta)
     kc = model.corner_round if corner_round is None else check_corner_round(corner_round)
+    per_corner = None   # (left port) -> k, per-corner mode
+    if corner_round is None and model.corner_params:
+        ks = model.corner_values(theta)
+        per_corner = {c.left_of: float(ks[c.index]) for c in model.corners}
+        kc = 1.0 if per_corner else 0.0   # any > 0: the curve branch below, each corner with its own k
     out = RenderedMap()
     ports = model.port_geometry(theta)
     tol = 1e-6
@@ -200,15 +245,30 @@ def render(model: HDMapModel, theta=None, frame=None, corner_round: float | None
             out.lane_lines.append(_to(frame, line))
             out.lane_line_ids.append((eid, j))
     for node, order in model.intersections.items():
-        if kc <= 0 or len(order) < 3:
-            pts = np.concatenate([[ports["right"][i], ports["left"][i]] for i in order])
-        else:
-            parts = []
-            for i, j in zip(order, order[1:] + order[:1]):
-                parts += [ports["right"][i][None], ports["left"][i][None]]
-                parts.append(corner_curve(ports["left"][i], _boundary_out(model, theta, i, "left"),
-                                          ports["right"][j], _boundary_out(model, theta, j, "right"), kc))
-            pts = np.concatenate(parts)
-        out.intersections.append(_to(frame, _ring(pts)))
+        k_of = (lambda i: kc) if per_corner is None else per_corner.__getitem__
+        out.intersections.append(_to(frame, _node_ring(model, theta, ports, order, kc > 0, k_of)))
         out.intersection_nodes.append(node)
     return out
+
+
+def _node_ring(model: HDMapModel, theta: np.ndarray, ports: dict, order: list[int], curved: bool, k_of) -> np.ndarray:
+    """Closed intersection ring of the ports ``order``; ``k_of(i)``: the shape of the corner that
+    starts at the left end of port i (used when ``curved``)."""
+    if not curved or len(order) < 3:
+        pts = np.concatenate([[ports["right"][i], ports["left"][i]] for i in order])
+    else:
+        parts = []
+        for i, j in zip(order, order[1:] + order[:1]):
+            parts += [ports["right"][i][None], ports["left"][i][None]]
+            parts.append(corner_curve(ports["left"][i], _boundary_out(model, theta, i, "left"),
+                                      ports["right"][j], _boundary_out(model, theta, j, "right"), k_of(i)))
+        pts = np.concatenate(parts)
+    return _ring(pts)
+
+
+def intersection_ring(model: HDMapModel, theta: np.ndarray, node: int, k_by_left_port: dict[int, float]) -> np.ndarray:
+    """The closed ring of intersection ``node`` at ``theta`` with the corner shapes ``k_by_left_port``
+    (port index -> k of the corner starting at its left end), in the map frame (the per-corner fit)."""
+    theta = model.check_theta(theta)
+    order = model.intersections[node]
+    return _node_ring(model, theta, model.port_geometry(theta), order, True, lambda i: float(k_by_left_port[i]))

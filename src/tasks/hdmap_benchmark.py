@@ -24,6 +24,9 @@ road distance transform, posterior over the ground truth). The prior file is fit
 Intersection corners (ours, beyond the thesis's straight port-to-port lines, 4.4.3): every model
 (prior and posteriors) is rendered with the corner shape ``corner_round`` (src.estimators.hdmap_render;
 0 = the thesis's chords), the prior file's value unless ``benchmark.corner_round`` overrides it.
+A prior file holding the per-corner type (src.estimators.hdmap_prior, ours, beyond the thesis) gives
+per-corner models instead (one k per corner in Theta, estimated online); a number in
+``benchmark.corner_round`` forces the global model with that k, exactly as before that type existed.
 """
 
 from __future__ import annotations
@@ -205,9 +208,11 @@ def evaluate_sequence(seq: Sequence, ctx: MapContext, prior: MapLitePrior, rows,
     """Score every row on one sequence; returns its result row and its figure material."""
     scorer = SequenceScorer.build(labeller or ctx.hd, seq.path, float(b.swath_half_width_m),
                                   float(b.eval_resolution_m))
-    prior_model, warnings = prior.model_for(ctx.sd)
-    if b.get("corner_round") is not None:   # override of the prior's intersection-corner shape
+    if b.get("corner_round") is not None:   # override of the prior's corner shapes: one global k
+        prior_model, warnings = prior.model_for(ctx.sd, corner_params=False)
         prior_model = prior_model.copy_values(prior_model.mean, prior_model.var, corner_round=b.corner_round)
+    else:
+        prior_model, warnings = prior.model_for(ctx.sd)
     k = figure_frame(seq, ctx.sd)
     fig = Figure(k, prior_model)
     result = {"sequence": seq.name, "map": seq.map_name, "split": seq.split, "drive": seq.drive,
@@ -315,6 +320,7 @@ def _run(cfg: DictConfig) -> dict:
                      "swath_half_width_m": float(b.swath_half_width_m), "eval_resolution_m": float(b.eval_resolution_m),
                      "delta_max_m": float(b.delta_max_m), "segmenter_checkpoint": ckpt,
                      "corner_round": (float(b.corner_round) if b.get("corner_round") is not None
+                                      else "prior file (per corner)" if prior.has_corner_params
                                       else f"prior file ({prior.corner_round:g})"),
                      "estimator": _params_dict(params), "sd_seeds": {n: c.seed for n, c in contexts.items()}},
         "runtime": {"wall_s": round(time.time() - wall0, 1), "cpu_s": round(time.process_time() - cpu0, 1)},

@@ -123,7 +123,7 @@ def test_save_load_roundtrip_and_bad_files(tmp_path):
         MapLitePrior.load(write("{nope", "text.json"))
     with pytest.raises(PriorFormatError, match="nothing.json: no such file"):
         MapLitePrior.load(tmp_path / "nothing.json")
-    assert set(good["types"]) == set(TYPES)
+    assert set(good["types"]) == set(TYPES) - {"corner"}   # a global-corner prior: no per-corner type
 
 
 def test_prior_ports_on_a_short_edge_do_not_fold():
