@@ -10,7 +10,7 @@ from src.data.maps.errors import MapFormatError
 from src.data.maps.hd_loader import load_hd_map
 from src.data.maps.osm_reader import read_osm
 from src.estimators.hdmap_model import TYPES
-from src.estimators.hdmap_prior import MapLitePrior
+from src.estimators.hdmap_prior import OPTIONAL_TYPES, MapLitePrior
 from src.sim.bev.osm_hd_maps import (
     SynthParams,
     _params,
@@ -30,13 +30,14 @@ LANE_W = 3.6
 
 
 def _prior() -> MapLitePrior:
-    """A hand-made prior shaped like the fitted one (3.6 m lanes, metre-scale variances)."""
+    """A hand-made prior shaped like the fitted one (3.6 m lanes, metre-scale variances), with one
+    global corner shape (no per-corner type, which a prior may leave out)."""
     reg = lambda a, b, v: {"all": {"mean": [a, b], "var": [v, 0.0], "n": 10, "pooled": False}}
     spec = {"rb": ("lanes_right", reg(0.0, -LANE_W, 8.0)), "lb": ("lanes_left", reg(0.0, LANE_W, 8.0)),
             "line": ("line_coordinate", reg(0.0, LANE_W, 7.0)), "port_d": ("cross_lanes", reg(3.0, 0.3, 10.0)),
             "port_a": ("none", reg(0.0, 0.0, 0.4)), "port_r": ("lanes_right", reg(1.0, 3.0, 9.0)),
             "port_l": ("lanes_left", reg(1.0, 3.0, 9.0))}
-    assert set(spec) == set(TYPES)
+    assert set(spec) == set(TYPES) - OPTIONAL_TYPES
     return MapLitePrior.from_json({
         "format": "maplite_prior", "version": 1, "knot_dist": 5.0,
         "default_lanes": {"oneway": [1, 0], "twoway": [1, 1]},
