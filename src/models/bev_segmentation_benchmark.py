@@ -9,8 +9,12 @@ as in training. Writes to ``output_dir``:
 - ``bev_segmentation.json``: {"heldout_map", "frames", "valid_cells", "overall_accuracy",
   "per_class" (row-normalised confusion diagonal = per-class recall, as Fig. 4-5), "iou", "miou",
   "confusion" (4x4, rows = true class, row-normalised), "counts" (4x4 cell counts),
-  "runtime_ms_median", "thesis" (the 4.4.2 numbers for reference)};
-- ``bev_segmentation_confusion.png``: the confusion matrix drawn like Fig. 4-5;
+  "runtime_ms_median", "thesis" (the 4.4.2 numbers for reference), "decision": "argmax" (the rule
+  the pipeline runs) and, with ``benchmark.calibrate`` (default), "calibrated": the same scores
+  under per-class log-prior shifts fitted on the val map for balanced accuracy
+  (``src.runtime.bev_decision``) with the shifts and the val fit};
+- ``bev_segmentation_confusion.png``: the confusion matrix drawn like Fig. 4-5 (and
+  ``_confusion_calibrated.png`` for the calibrated rule);
 - ``bev_segmentation_frame.png``: one frame's channels (intensity, height, RGB, SDT), label,
   prediction and the per-class occlusion-aware signed distance transforms of the prediction
   (``src.estimators.occlusion_distance_transform.class_distance_transforms``; like Figs. 4-4, 4-6).
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from dataclasses import asdict
 import sys
 from pathlib import Path
 
@@ -31,6 +36,7 @@ from rich.table import Table as RichTable
 from src.data.bev.frames import CHANNELS, CLASSES, IGNORE_INDEX, read_bev_dataset
 from src.models.bev_segmentation_module import BevSegmentationModule, scores
 from src.models.onnx_export import export_onnx
+from src.runtime.bev_decision import decide, fit_class_log_bias
 from src.runtime.bev_segmenter import BevSegmenter, no_data
 from src.utils.torch_threads import torch_threads
 
@@ -65,10 +71,14 @@ def _heldout(dataset):
     return maps[0]
 
 
-def evaluate_map(segmenter: BevSegmenter, bev_map, limit: int | None = None):
-    """Pooled confusion counts (rows = true) over a map's frames, per-frame runtimes, predictions."""
+def evaluate_map(segmenter: BevSegmenter, bev_map, limit: int | None = None, biases: dict | None = None):
+    """Pooled confusion counts (rows = true) over a map's frames of the segmenter's own labels,
+    per-frame runtimes, frames, frames skipped, and {name: counts} of the decision rules ``biases``
+    ({name: class log-bias}) applied to the same probabilities."""
     n = len(bev_map) if limit is None else min(limit, len(bev_map))
-    counts = np.zeros((len(CLASSES), len(CLASSES)), np.int64)
+    k = len(CLASSES)
+    counts = np.zeros((k, k), np.int64)
+    extra = {name: np.zeros((k, k), np.int64) for name in (biases or {})}
     times, skipped = [], 0
     for i in range(n):
         bev = np.asarray(bev_map.bev[i], np.float32)
@@ -78,10 +88,41 @@ def evaluate_map(segmenter: BevSegmenter, bev_map, limit: int | None = None):
             continue
         y = np.asarray(bev_map.labels[i]).astype(np.int64)
         keep = (y != IGNORE_INDEX) & ~no_data(bev)
-        counts += np.bincount(y[keep] * len(CLASSES) + out.labels[keep], minlength=len(CLASSES) ** 2).reshape(
-            len(CLASSES), len(CLASSES))
+        counts += np.bincount(y[keep] * k + out.labels[keep], minlength=k * k).reshape(k, k)
+        for name, bias in (biases or {}).items():
+            pred = decide(out.probabilities, bias)
+            extra[name] += np.bincount(y[keep] * k + pred[keep], minlength=k * k).reshape(k, k)
         times.append(out.runtime_s)
-    return counts, times, n, skipped
+    return counts, times, n, skipped, extra
+
+
+def labelled_probabilities(segmenter: BevSegmenter, bev_map, limit: int | None = None):
+    """(N, C) float32 probabilities and (N,) labels of every labelled cell with data over a map's frames."""
+    n = len(bev_map) if limit is None else min(limit, len(bev_map))
+    probs, labels = [], []
+    for i in range(n):
+        bev = np.asarray(bev_map.bev[i], np.float32)
+        out = segmenter(bev)
+        if not out.ok:
+            continue
+        y = np.asarray(bev_map.labels[i]).astype(np.int64)
+        keep = (y != IGNORE_INDEX) & ~no_data(bev)
+        probs.append(out.probabilities[:, keep].T)
+        labels.append(y[keep])
+    if not probs:
+        raise ValueError(f"{bev_map.name}: no labelled cells with data in {n} frames; nothing to calibrate on")
+    return np.concatenate(probs).astype(np.float32), np.concatenate(labels)
+
+
+def _scored(counts: np.ndarray) -> dict:
+    """Accuracy, per-class recall, IoU and the row-normalised confusion of pooled counts, rounded."""
+    s = scores(counts)
+    rows = counts.sum(1, keepdims=True)
+    conf = np.divide(counts, rows, out=np.zeros(counts.shape), where=rows > 0)
+    return {"overall_accuracy": round(s["accuracy"], 4),
+            "per_class": {c: round(float(v), 4) for c, v in zip(CLASSES, np.nan_to_num(s["per_class"]))},
+            "iou": {c: round(float(v), 4) for c, v in zip(CLASSES, np.nan_to_num(s["iou"]))},
+            "miou": round(s["miou"], 4), "confusion": conf.round(4).tolist(), "counts": counts.tolist()}
 
 
 def _distance_transforms(labels: np.ndarray, valid: np.ndarray, resolution: float, delta_max: float):
@@ -187,25 +228,37 @@ def _run(cfg: DictConfig) -> dict:
                          metadata=module.onnx_metadata(), check_batch_sizes=(1,))
     segmenter = BevSegmenter(onnx_path, resolution_m=dataset.resolution_m, threads=int(b.threads))
 
-    counts, times, n, skipped = evaluate_map(segmenter, held, b.get("limit_frames"))
+    calibration = None
+    if b.get("calibrate", True):
+        val = dataset.split("val")
+        if not val:
+            raise ValueError(f"{dataset.root}/manifest.json: no map with split 'val' to calibrate the decision rule "
+                             "on; run with benchmark.calibrate=false")
+        fit = fit_class_log_bias(*labelled_probabilities(segmenter, val[0], b.get("limit_frames")))
+        calibration = {"fitted_on": val[0].name, **asdict(fit)}
+    biases = {"calibrated": calibration["class_log_bias"]} if calibration else {}
+    counts, times, n, skipped, extra = evaluate_map(segmenter, held, b.get("limit_frames"), biases)
     if counts.sum() == 0:
         raise ValueError(f"{held.name}: no labelled cells with data in {n} frames; nothing to score")
-    s = scores(counts)
-    rows = counts.sum(1, keepdims=True)
-    conf = np.divide(counts, rows, out=np.zeros(counts.shape), where=rows > 0)
+    main = _scored(counts)
+    conf = np.asarray(main["confusion"])
     result = {"heldout_map": held.name, "frames": n - skipped, "frames_skipped": skipped,
-              "valid_cells": int(counts.sum()), "overall_accuracy": round(s["accuracy"], 4),
-              "per_class": {c: round(float(v), 4) for c, v in zip(CLASSES, np.nan_to_num(s["per_class"]))},
-              "iou": {c: round(float(v), 4) for c, v in zip(CLASSES, np.nan_to_num(s["iou"]))},
-              "miou": round(s["miou"], 4), "confusion": conf.round(4).tolist(), "counts": counts.tolist(),
+              "valid_cells": int(counts.sum()), "decision": "argmax", **main,
               "runtime_ms_median": round(1e3 * float(np.median(times)), 2) if times else None,
               "threads": int(b.threads), "onnx_vs_torch_max_abs_diff": report.max_abs_diff,
               "checkpoint": str(ckpt), "backbone": module.onnx_metadata()["backbone"], "thesis": THESIS}
+    if calibration:
+        result["calibrated"] = {**calibration, **_scored(extra["calibrated"])}
     (out_dir / "bev_segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
 
     confusion_figure(out_dir / "bev_segmentation_confusion.png", conf,
                      f"BEV segmentation, held-out map {held.name}\n({n - skipped} frames): "
-                     f"overall accuracy {s['accuracy']:.3f}")
+                     f"overall accuracy {main['overall_accuracy']:.3f}")
+    if calibration:
+        cal = result["calibrated"]
+        confusion_figure(out_dir / "bev_segmentation_confusion_calibrated.png", np.asarray(cal["confusion"]),
+                         f"held-out {held.name}, log-prior shifts {cal['class_log_bias']} (fitted on "
+                         f"{cal['fitted_on']})\noverall accuracy {cal['overall_accuracy']:.3f}")
     k = b.get("figure_frame")
     k = len(held) // 2 if k is None else min(int(k), len(held) - 1)
     bev = np.asarray(held.bev[k], np.float32)
@@ -218,12 +271,15 @@ def _run(cfg: DictConfig) -> dict:
                  "distance transforms of the prediction")
 
     table = RichTable(title=f"BEV segmentation on held-out map {held.name} (thesis 4.4.2 in brackets)")
-    for col in ("class", "accuracy (recall)", "IoU"):
+    cal = result.get("calibrated")
+    for col in ("class", "accuracy (recall)", "IoU") + (("calibrated accuracy", "calibrated IoU") if cal else ()):
         table.add_column(col)
     for c in CLASSES:
-        table.add_row(c, f"{result['per_class'][c]:.3f} ({THESIS['per_class'][c]:.2f})", f"{result['iou'][c]:.3f}")
+        table.add_row(c, f"{result['per_class'][c]:.3f} ({THESIS['per_class'][c]:.2f})", f"{result['iou'][c]:.3f}",
+                      *((f"{cal['per_class'][c]:.3f}", f"{cal['iou'][c]:.3f}") if cal else ()))
     table.add_row("overall", f"{result['overall_accuracy']:.3f} ({THESIS['overall_accuracy']:.2f})",
-                  f"mIoU {result['miou']:.3f}")
+                  f"mIoU {result['miou']:.3f}",
+                  *((f"{cal['overall_accuracy']:.3f}", f"mIoU {cal['miou']:.3f}") if cal else ()))
     console.print(table)
     console.print(f"written {out_dir / 'bev_segmentation.json'}, _confusion.png, _frame.png")
     return result

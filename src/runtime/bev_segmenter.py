@@ -8,8 +8,10 @@ the metadata (``normalise``, the code the datamodule trains with), replaces NaN 
 model on windows of the size the graph accepts (one padded window when the frame is smaller,
 overlapping windows averaged when larger; a dynamic-size graph takes the frame as it is) and
 returns labels (H, W) uint8 with 255 where the frame had no sensor data (``no_data``) and the
-class probabilities (4, H, W). It never raises per frame: a wrong shape, an all-NaN frame or a
-failing session give ``ok=False`` and the reason. Numpy + onnxruntime only.
+class probabilities (4, H, W). Labels are the arg-max, or with ``class_log_bias`` the arg-max of
+log p + bias (``src.runtime.bev_decision``: an operating point for balanced per-class accuracy).
+It never raises per frame: a wrong shape, an all-NaN frame or a failing session give ``ok=False``
+and the reason. Numpy + onnxruntime only.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from src.data.bev.frames import CHANNELS, CLASSES, IGNORE_INDEX, VERSION
+from src.runtime.bev_decision import decide
 from src.runtime.onnx_model import OnnxModel
 
 ONNX_FORMAT = "maplite-bev-segmenter"
@@ -61,7 +64,7 @@ class BevSegmenter:
     """Load ``model_path`` once (metadata checked against ``channels``/``classes``/format); call per frame."""
 
     def __init__(self, model_path, channels=CHANNELS, classes=CLASSES, resolution_m: float | None = None,
-                 threads: int = 1):
+                 threads: int = 1, class_log_bias=None):
         expected = {"format": ONNX_FORMAT, "format_version": VERSION, "channels": list(channels),
                     "classes": list(classes)}
         if resolution_m is not None:
@@ -77,6 +80,11 @@ class BevSegmenter:
         shape = self.model.session.get_inputs()[0].shape  # [batch, 6, H, W]; names/None for dynamic axes
         self.window = tuple(d if isinstance(d, int) else None for d in shape[2:4])
         self.resolution_m = float(meta.get("resolution_m", 0.0))
+        bias = np.zeros(self.n_classes) if class_log_bias is None else np.asarray(class_log_bias, np.float64)
+        if bias.shape != (self.n_classes,) or not np.isfinite(bias).all():
+            raise ValueError(f"class_log_bias {class_log_bias!r}; expected {self.n_classes} finite numbers "
+                             "(one log-prior shift per class, src.runtime.bev_decision)")
+        self.class_log_bias = bias
 
     def _run(self, x: np.ndarray) -> np.ndarray:
         """Normalised (6, H, W) -> probabilities (C, H, W), windowed to the graph's input size."""
@@ -107,7 +115,7 @@ class BevSegmenter:
                                        valid=np.zeros(bev.shape[1:], bool), reason="no sensor data in the frame",
                                        runtime_s=time.perf_counter() - start)
             prob = self._run(normalise(bev, self.mean, self.std))
-            labels = prob.argmax(axis=0).astype(np.uint8)
+            labels = decide(prob, self.class_log_bias)
             labels[empty] = IGNORE_INDEX
             return BevSegmentation(labels, prob, ~empty, True, "", time.perf_counter() - start)
         except Exception as exc:  # noqa: BLE001 - the perception loop gets a reason, never an exception

@@ -252,6 +252,13 @@ def test_onnx_matches_torch(exported):
     np.testing.assert_array_equal(out.labels, labels)
     assert (out.labels[:8, :10] == IGNORE_INDEX).all() and not out.valid[:8, :10].any()
     assert seg.model.metadata["norm_mean"] == pytest.approx(dm.stats["mean"])
+    # a decision rule with log-prior shifts labels the same probabilities by argmax(log p + b)
+    shifted = BevSegmenter(path, class_log_bias=[0.0, 0.0, 0.0, 3.0])(bev)
+    np.testing.assert_array_equal(shifted.probabilities, out.probabilities)
+    want_shifted = (np.log(np.clip(want, 1e-6, None)) + np.array([0, 0, 0, 3.0])[:, None, None]).argmax(0)
+    keep = out.valid
+    np.testing.assert_array_equal(shifted.labels[keep], want_shifted[keep])
+    assert (shifted.labels[keep] == 3).sum() >= (out.labels[keep] == 3).sum()
 
 
 def test_runtime_windows_frames_of_other_sizes(exported):
@@ -275,6 +282,9 @@ def test_runtime_refuses_mismatched_model_and_bad_frames(exported, tmp_path):
         BevSegmenter(path, channels=("red", "green", "blue", "intensity", "height", "sdt"))
     with pytest.raises(ModelMetadataError, match="resolution_m"):
         BevSegmenter(path, resolution_m=0.1)
+    for bias in ([0.0, 1.0], [0.0, np.nan, 0.0, 0.0]):
+        with pytest.raises(ValueError, match="class_log_bias"):
+            BevSegmenter(path, class_log_bias=bias)
     meta = {**module.onnx_metadata(), "format_version": 99}
     old = tmp_path / "old.onnx"
     export_onnx(module, module.example_input_array, old, *module.onnx_io_names(), metadata=meta)
@@ -354,6 +364,14 @@ def test_benchmark_on_the_heldout_map(trained, tiny_bev, tmp_path):
     np.testing.assert_allclose(conf[rows].sum(1), 1.0, atol=1e-9)
     assert saved["overall_accuracy"] == pytest.approx(np.trace(counts) / counts.sum(), abs=1e-4)
     assert set(saved["per_class"]) == {"background", "road", "intersection", "lane_line"}
-    assert report["overall_accuracy"] == saved["overall_accuracy"]
-    for fig in ("bev_segmentation_confusion.png", "bev_segmentation_frame.png"):
+    assert report["overall_accuracy"] == saved["overall_accuracy"] and saved["decision"] == "argmax"
+    # the calibrated rule: fitted on the val map, scored on the same held-out cells
+    cal = saved["calibrated"]
+    assert cal["fitted_on"] == "v0" and cal["class_log_bias"][0] == 0.0 and len(cal["class_log_bias"]) == 4
+    assert cal["balanced_accuracy"] >= cal["balanced_accuracy_argmax"]
+    assert np.array(cal["counts"]).sum() == saved["valid_cells"]
+    if not any(cal["class_log_bias"]):
+        assert cal["counts"] == saved["counts"]
+    for fig in ("bev_segmentation_confusion.png", "bev_segmentation_confusion_calibrated.png",
+                "bev_segmentation_frame.png"):
         assert (tmp_path / "results" / fig).stat().st_size > 10_000
