@@ -257,8 +257,8 @@ def _run(cfg: DictConfig) -> dict:
     if calibration:
         cal = result["calibrated"]
         confusion_figure(out_dir / "bev_segmentation_confusion_calibrated.png", np.asarray(cal["confusion"]),
-                         f"held-out {held.name}, log-prior shifts {cal['class_log_bias']} (fitted on "
-                         f"{cal['fitted_on']})\noverall accuracy {cal['overall_accuracy']:.3f}")
+                         f"held-out {held.name}, overall accuracy {cal['overall_accuracy']:.3f}\n"
+                         f"log-prior shifts {cal['class_log_bias']} fitted on {cal['fitted_on']}")
     k = b.get("figure_frame")
     k = len(held) // 2 if k is None else min(int(k), len(held) - 1)
     bev = np.asarray(held.bev[k], np.float32)
