@@ -17,6 +17,13 @@ edge_tau_m: 0.2            # ours (issue 7): oriented boundary cost, slope sign 
                            #   the knot normal (val map Anglet, 5 drives, IoU MapLite 2.0 / Oracle:
                            #   0.941 / 0.938 at 0.2, 0.940 / 0.936 at 0.5, 0.935 / 0.929 at 1.0)
 edge_step_m: 0.1           # ours: spacing (m) of the sampled normal profile of that cost (half a 0.2 m cell)
+w_fold: 1.0                # ours: weight of the squared shortfall of a cross-section's width lb - rb below
+min_width_m: 3.0           #   min_width_m (one lane), for knots whose rb and lb are both in view: with the SD
+                           #   map off by more than the road width a boundary can start beyond the far edge,
+                           #   and the oriented cost then walks it across its partner (a folded, bow-tie road).
+                           #   Oracle IoU over 4 SD draws at the world's 8 m (draws 0 / 3 / 5 / 6), val Anglet /
+                           #   all 10 sequences: off 0.910 (all); w 1, 2 m 0.919; w 1, 3 m 0.903 / 0.926;
+                           #   w 10, 2 m 0.902 / 0.925; w 10, 3 m 0.903 / 0.926; w 10, 4 m 0.903 / 0.925
 line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rounds the ridge of a 1-2 cell line
 view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
 port_samples: 5            # ours: points along a port line (as src/estimators/hdmap_render.py)

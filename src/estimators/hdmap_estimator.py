@@ -50,6 +50,7 @@ the in-view parameters x (mu, sigma^2 = the previous belief):
     J(x) = sum_i  w_mu[0] * d_i(x) / delta_max                  (= w_mu[0] * (1 - likelihood_i) + const)
          + sum_i  w_mu[1] * (x_i - mu_i)^2 / (2 sigma_i^2)       (negative log of the Gaussian prior)
          + w_smooth * sum_triples (theta_a - 2 theta_b + theta_c)^2
+         + w_fold * sum_knots max(0, min_width - (lb_k - rb_k))^2
 
 d_i is delta_i with changes that keep the optimiser well posed: a boundary uses the oriented
 cost above; elsewhere |.| is smoothed to sqrt(v^2 + eps^2) - eps (eps = ``smooth_eps_m``), and a
@@ -66,6 +67,12 @@ nothing; a knot pulled off its neighbours by one corrupted measurement costs ~ 1
 metre. Only triples of three in-view knots are used: an out-of-view neighbour is an unmeasured
 guess (often the prior), and tying a measured knot to it would bias the measurement.
 ``w_smooth = 0`` disables it.
+
+Width floor (ours, beyond the thesis): for every knot whose rb and lb are both in view, the squared
+shortfall of its width lb - rb below ``min_width_m`` (one lane). With the SD map off by more than
+the road's width, both boundaries can start beyond the far edge; the oriented cost then walks the
+near one inwards across its partner, which walks away, and the cross-section folds (a bow-tie road,
+seen on Anglet with the world's 8 m SD error). ``w_fold = 0`` disables it.
 
 Solver: scipy.optimize.minimize (L-BFGS-B), two independent problems (knots and ports do not
 share a term while the rendered-knot set is held at the frame's start): the knots with the
@@ -123,6 +130,7 @@ from src.estimators.hdmap_model import (
     CORNER,
     CORNER_K_MAX,
     LB,
+    RB,
     LINE,
     PORT_A,
     PORT_D,
@@ -150,6 +158,8 @@ class HDMapEstimatorParams:
     smooth_eps_m: float = 0.1               # ours: |v| -> sqrt(v^2 + eps^2) - eps in the cost
     edge_tau_m: float = 0.2                 # ours: oriented boundary cost, slope clip(E, -tau, tau) / tau
     edge_step_m: float = 0.1                # ours: spacing of the oriented boundary cost's normal profile
+    w_fold: float = 1.0                     # ours: weight of the squared shortfall of lb - rb below min_width_m
+    min_width_m: float = 3.0                # ours: narrowest road cross-section the knots may take (one lane)
     line_blur_m: float = 0.2                # ours: Gaussian sigma on the lane-line field (rounds its ridge)
     view_margin_m: float = 0.5              # ours: in view = all points this far inside the grid, with data
     port_samples: int = 5                   # ours: points along a port line (src.estimators.hdmap_render)
@@ -177,7 +187,7 @@ class HDMapEstimatorParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 bad(name, "a finite number > 0")
-        for name in ("w_smooth", "line_blur_m", "view_margin_m", "cost_tolerance"):
+        for name in ("w_smooth", "line_blur_m", "view_margin_m", "cost_tolerance", "w_fold", "min_width_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 bad(name, "a finite number >= 0")
@@ -630,6 +640,12 @@ class _KnotProblem:
             self.T_pos = pos[T[(pos[T] >= 0).all(axis=1)]]    # (T, 3) positions in x
         else:
             self.T_pos = np.zeros((0, 3), int)
+        # rb / lb pairs of one cross-section, both in view: a soft floor on the road width (no fold)
+        self.w_fold = p.w_fold
+        key = m.p_edge[knots] * (1 << 20) + m.p_knot[knots]
+        rb, lb = np.flatnonzero(m.ptype[knots] == RB), np.flatnonzero(m.ptype[knots] == LB)
+        common, ia, ib = np.intersect1d(key[rb], key[lb], return_indices=True)
+        self.fold_rb, self.fold_lb = rb[ia], lb[ib]
         self._profiles()
 
     def _profiles(self) -> None:
@@ -676,6 +692,12 @@ class _KnotProblem:
             d, gc, gr = self.est._dist(self.fid[li], val, dc, dr, smooth=True)
             cost += self.w_like * d.sum()
             grad[li] += self.w_like * (gc * self.dir[li, 0] + gr * self.dir[li, 1])
+        if self.w_fold > 0 and self.fold_rb.size:
+            short = np.maximum(self.est.params.min_width_m - (x[self.fold_lb] - x[self.fold_rb]), 0.0)
+            cost += self.w_fold * np.sum(short * short)
+            grad = grad.copy()
+            np.add.at(grad, self.fold_rb, 2.0 * self.w_fold * short)
+            np.add.at(grad, self.fold_lb, -2.0 * self.w_fold * short)
         if self.T_pos.size:
             z = x[self.T_pos]
             s2 = z[:, 0] - 2.0 * z[:, 1] + z[:, 2]

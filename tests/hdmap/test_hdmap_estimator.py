@@ -162,6 +162,33 @@ def test_boundaries_far_off_find_their_own_edge_not_the_nearest_one(straight_roa
     driven = np.abs(ek.s - 50.0) <= 30.0
     assert np.all(est.model.mean[ek.rb[driven]] < -3.3) and np.all(est.model.mean[ek.lb[driven]] > -3.3)
 
+def test_a_prior_beyond_the_far_edge_does_not_fold_the_road(straight_road):
+    """A prior shifted sideways by more than the road's width: both boundaries start right of the
+    road. The right boundary walks inwards (left) towards the road, its left partner walks inwards
+    (right), away from it, and without the width floor they cross: a folded, bow-tie cross-section
+    (seen with the world's SD error on Anglet). With it (w_fold, min_width_m) no cross-section seen
+    by the frames is narrower than about the floor, and the driven lane stays inside the road."""
+    sd = derive_sd_map(straight_road, 0.0)
+    fit = fit_hd_map(straight_road, sd, iou_resolution_m=0)
+    m = fit.model
+    knot = np.isin(m.ptype, (RB, LB, LINE))
+    shift = -12.0                                    # road 10.25 m wide: lb starts ~1.75 m right of the road
+    prior = m.copy_values(fit.theta + shift * knot, np.where(knot, 9.0, 1.0))
+    (ek,) = m.edges.values()
+    assert np.all(prior.mean[ek.lb] < fit.theta[ek.rb])          # the premise: lb right of the true rb
+    poses = [np.array([x, -3.3, 0.0]) for x in np.arange(-30.0, 31.0, 5.0)]
+    widths = {}
+    for w_fold in (0.0, 1.0):
+        est = HDMapEstimator(prior, HDMapEstimatorParams(w_fold=w_fold, min_width_m=3.0).validate())
+        seen, _ = drive(est, straight_road, poses)
+        sel = (seen[ek.rb] >= 2) & (seen[ek.lb] >= 2) & (np.abs(ek.s - 50.0) <= 30.0)
+        assert sel.sum() >= 8
+        widths[w_fold] = (est.model.mean[ek.lb] - est.model.mean[ek.rb])[sel]
+    assert widths[0.0].min() < 0.0                                # folded without the floor
+    print(widths[0.0].min(), widths[1.0].min())
+    assert widths[1.0].min() >= 2.5, widths[1.0].min()            # measured: see the assertion message
+
+
 def test_out_of_view_parameters_stay_exactly_unchanged(crossroads):
     fit = fit_hd_map(crossroads, exact_crossroads_sd(), iou_resolution_m=0)
     prior = perturbed(fit, seed=2)
