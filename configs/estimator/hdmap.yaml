@@ -10,6 +10,15 @@ w_mu: [1.0, 0.2]           # thesis W_mu (values ours, tuned on the val map: 4 d
                            #   gave mean swath IoU 0.722 / 0.731 / 0.736 / 0.734 at 0.05 / 0.1 / 0.2 / 0.4):
                            #   weight of the likelihood; of the prior's negative log (x - mu)^2 / (2 sigma^2)
 w_sigma: 0.3               # thesis W_Sigma (value ours): sigma_t^2 = sigma^2 (1 - w_sigma * likelihood)
+prior_huber_sigmas: 0.5    # ours, beyond the thesis: the knots' prior term is the Gaussian's (x - mu)^2 / (2 sigma^2)
+                           #   within 0.5 sigma and linear beyond (Huber; 0 = the thesis's Gaussian): OSM offsets are
+                           #   heavy-tailed, and a prior that pulls back harder the further the evidence moves a
+                           #   knot caps its move per frame at w_mu[0] / delta_max * sigma^2 / w_mu[1] (~4 m for
+                           #   the fitted sigma ~2.9 m), so a knot seen in few frames stays metres off. Oracle IoU
+                           #   on 4 SD draws at 8 m, val Anglet (all 10): Gaussian 0.903 (0.926); 1.5: 0.903
+                           #   (0.925); 1.0: 0.908 (0.928); 0.75: 0.914 (0.931); 0.5: 0.918 (0.933); 0.25: 0.921
+                           #   (0.934). MapLite 2.0 on the benchmark's draw, val Anglet: 0.9654 / 0.9655 / 0.9665 /
+                           #   0.9654 at Gaussian / 1.0 / 0.5 / 0.25 (0.5 chosen)
 w_smooth: 0.05             # ours, beyond the thesis: weight of the squared second difference of
                            #   consecutive knot offsets (per boundary / lane line); 0 disables
 smooth_eps_m: 0.1          # ours: |v| -> sqrt(v^2 + eps^2) - eps in the cost (a differentiable edge)

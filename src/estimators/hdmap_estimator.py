@@ -48,7 +48,7 @@ P(mu_t | Theta_{t-1}) combined through the weights W_mu. Ours, written as a cost
 the in-view parameters x (mu, sigma^2 = the previous belief):
 
     J(x) = sum_i  w_mu[0] * d_i(x) / delta_max                  (= w_mu[0] * (1 - likelihood_i) + const)
-         + sum_i  w_mu[1] * (x_i - mu_i)^2 / (2 sigma_i^2)       (negative log of the Gaussian prior)
+         + sum_i  w_mu[1] * rho((x_i - mu_i) / sigma_i)          (prior; rho(z) = z^2 / 2: the Gaussian's negative log)
          + w_smooth * sum_triples (theta_a - 2 theta_b + theta_c)^2
          + w_fold * sum_knots max(0, min_width - (lb_k - rb_k))^2
 
@@ -67,6 +67,16 @@ nothing; a knot pulled off its neighbours by one corrupted measurement costs ~ 1
 metre. Only triples of three in-view knots are used: an out-of-view neighbour is an unmeasured
 guess (often the prior), and tying a measured knot to it would bias the measurement.
 ``w_smooth = 0`` disables it.
+
+Robust prior (ours, beyond the thesis; knots only): rho is Huber's, z^2 / 2 within
+``prior_huber_sigmas`` = c and c |z| - c^2 / 2 beyond (c = 0: the Gaussian everywhere). With the
+Gaussian, the prior's pull grows with the move while a consistent measurement pulls at most
+w_mu[0] / delta_max per metre, so one frame moves a knot at most w_mu[0] / delta_max * sigma^2 /
+w_mu[1] from its mean (4.5 m at sigma = 3 m): a knot seen in one or two frames with an OSM offset
+of 8 m stays metres off. OSM offsets are heavy-tailed; beyond c sigma the Huber prior pulls with a
+constant w_mu[1] c / sigma, below the measurement's, so consistent evidence moves the knot to the
+frame's step bound, while a single wrong feature is still held by the bounded likelihood, the
+smoothness term and the step bound.
 
 Width floor (ours, beyond the thesis): for every knot whose rb and lb are both in view, the squared
 shortfall of its width lb - rb below ``min_width_m`` (one lane). With the SD map off by more than
@@ -160,6 +170,7 @@ class HDMapEstimatorParams:
     edge_step_m: float = 0.1                # ours: spacing of the oriented boundary cost's normal profile
     w_fold: float = 1.0                     # ours: weight of the squared shortfall of lb - rb below min_width_m
     min_width_m: float = 3.0                # ours: narrowest road cross-section the knots may take (one lane)
+    prior_huber_sigmas: float = 0.5         # ours: knots' prior term quadratic to this many sigmas, linear beyond (0 = Gaussian)
     line_blur_m: float = 0.2                # ours: Gaussian sigma on the lane-line field (rounds its ridge)
     view_margin_m: float = 0.5              # ours: in view = all points this far inside the grid, with data
     port_samples: int = 5                   # ours: points along a port line (src.estimators.hdmap_render)
@@ -187,7 +198,8 @@ class HDMapEstimatorParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 bad(name, "a finite number > 0")
-        for name in ("w_smooth", "line_blur_m", "view_margin_m", "cost_tolerance", "w_fold", "min_width_m"):
+        for name in ("w_smooth", "line_blur_m", "view_margin_m", "cost_tolerance", "w_fold", "min_width_m",
+                     "prior_huber_sigmas"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 bad(name, "a finite number >= 0")
@@ -679,8 +691,16 @@ class _KnotProblem:
 
     def __call__(self, x: np.ndarray):
         e = x - self.mu
-        cost = 0.5 * self.w_prior * np.sum(e * e / self.var)
-        grad = self.w_prior * e / self.var
+        c = self.est.params.prior_huber_sigmas
+        if c > 0:
+            sd = np.sqrt(self.var)
+            z = e / sd
+            big = np.abs(z) > c
+            cost = self.w_prior * np.sum(np.where(big, c * np.abs(z) - 0.5 * c * c, 0.5 * z * z))
+            grad = self.w_prior * np.where(big, c * np.sign(z), z) / sd
+        else:
+            cost = 0.5 * self.w_prior * np.sum(e * e / self.var)
+            grad = self.w_prior * e / self.var
         if self.bnd.size:
             cb, gb = self._boundary(x[self.bnd])
             cost += self.w_like * cb.sum()

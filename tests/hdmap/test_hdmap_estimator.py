@@ -189,6 +189,30 @@ def test_a_prior_beyond_the_far_edge_does_not_fold_the_road(straight_road):
     assert widths[1.0].min() >= 2.5, widths[1.0].min()            # measured: see the assertion message
 
 
+def test_a_robust_prior_lets_one_frame_move_a_knot_past_the_gaussian_cap(straight_road):
+    """Boundaries 7 m off, prior variance 9 m^2, one frame. With the thesis's Gaussian prior the pull
+    of a consistent measurement (w_mu[0] / delta_max per metre) balances the prior's at
+    e = w_mu[0] / delta_max * sigma^2 / w_mu[1] = 0.1 * 9 / 0.2 = 4.5 m, so the boundaries stop
+    there; with the Huber prior (linear beyond 0.5 sigma: slope 0.2 * 0.5 / 3 = 0.033 < 0.1 per
+    metre) they go on to the frame's step bound, min(3 sigma, 5 m) = 5 m. Within 0.5 sigma the two
+    priors are the same term."""
+    sd = derive_sd_map(straight_road, 0.0)
+    fit = fit_hd_map(straight_road, sd, iou_resolution_m=0)
+    m = fit.model
+    knot = np.isin(m.ptype, (RB, LB, LINE))
+    prior = m.copy_values(fit.theta - 7.0 * knot, np.where(knot, 9.0, 1.0))
+    pose = np.array([0.0, -3.3, 0.0])
+    moved = {}
+    for c in (0.0, 0.5):
+        est = HDMapEstimator(prior, HDMapEstimatorParams(prior_huber_sigmas=c).validate())
+        seen, _ = drive(est, straight_road, [pose])
+        sel = (seen == 1) & np.isin(m.ptype, (RB, LB)) & ~terminal_knots(m)
+        assert sel.sum() >= 10
+        moved[c] = (est.model.mean - prior.mean)[sel]
+    np.testing.assert_allclose(moved[0.0], 4.5, atol=0.01)      # the Gaussian cap (measured 4.498 m)
+    np.testing.assert_allclose(moved[0.5], 5.0, atol=1e-6)      # the step bound
+
+
 def test_out_of_view_parameters_stay_exactly_unchanged(crossroads):
     fit = fit_hd_map(crossroads, exact_crossroads_sd(), iou_resolution_m=0)
     prior = perturbed(fit, seed=2)
