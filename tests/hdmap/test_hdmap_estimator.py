@@ -112,7 +112,7 @@ def test_crossroads_recovers_the_true_parameters(crossroads):
     assert err[knots].max() <= 0.15 and np.median(err[knots]) <= 0.08
     ports = m.groups_union((PORT_D, PORT_R, PORT_L))
     assert (seen[ports] >= 2).all()
-    # measured: port_d 0.07, port_r / port_l 0.12 / 0.20 m, port_a 0.007 rad
+    # measured: port_d 0.06, port_r / port_l 0.12 / 0.20 m, port_a 0.006 rad
     assert err[ports].max() <= 0.3
     assert err[m.groups["port_a"]].max() <= 0.02
     assert np.all(est.model.var[seen > 0] < prior.var[seen > 0])       # measured -> more certain
@@ -131,7 +131,7 @@ def test_straight_road_recovers_boundaries_and_lane_lines(straight_road):
     for types in ((RB, LB), (LINE,)):
         sel = (seen >= 2) & np.isin(m.ptype, types) & ~terminal_knots(m)
         assert sel.sum() >= 30
-        assert err[sel].max() <= 0.15, (types, err[sel].max())     # measured: 0.11 (rb / lb), 0.08 m (lines)
+        assert err[sel].max() <= 0.15, (types, err[sel].max())     # measured: 0.11 (rb / lb), 0.09 m (lines)
 
 
 
@@ -155,7 +155,7 @@ def test_boundaries_far_off_find_their_own_edge_not_the_nearest_one(straight_roa
     # two 5 m steps needed: knots seen in 4+ frames (a knot at the grid's border sees only part of its normal)
     sel = (seen >= 4) & np.isin(m.ptype, (RB, LB)) & ~terminal_knots(m)
     assert sel.sum() >= 30
-    # measured: max 0.12 m; with the unsigned |E| rb ends on the left edge, ~10 m off
+    # measured: max 0.10 m; with the unsigned |E| rb ends on the left edge, ~10 m off
     assert err[sel].max() <= 0.15, err[sel].max()
     # the driven lane (y = -3.3; the SD line is y = 0, knot normals +y) lies inside the estimated road
     (ek,) = m.edges.values()
@@ -184,9 +184,8 @@ def test_a_prior_beyond_the_far_edge_does_not_fold_the_road(straight_road):
         sel = (seen[ek.rb] >= 2) & (seen[ek.lb] >= 2) & (np.abs(ek.s - 50.0) <= 30.0)
         assert sel.sum() >= 8
         widths[w_fold] = (est.model.mean[ek.lb] - est.model.mean[ek.rb])[sel]
-    assert widths[0.0].min() < 0.0                                # folded without the floor
-    print(widths[0.0].min(), widths[1.0].min())
-    assert widths[1.0].min() >= 2.5, widths[1.0].min()            # measured: see the assertion message
+    assert widths[0.0].min() < 0.0                                # folded without the floor (measured -22.9 m)
+    assert widths[1.0].min() >= 2.5, widths[1.0].min()            # measured: 2.95 m
 
 
 def test_a_robust_prior_lets_one_frame_move_a_knot_past_the_gaussian_cap(straight_road):
@@ -258,7 +257,7 @@ def test_smoothness_removes_the_kink_of_one_corrupted_knot(straight_road):
         assert est.update(dts, RES, pose).ok
         moved[w] = np.abs(est.model.mean[ek.rb] - fit.theta[ek.rb])
     # without the term the corrupted knot follows the bump (a 1.5 m kink); with it the boundary stays
-    # straight: measured 1.5 m vs 0.17 m at the knot, neighbours within 0.1 m
+    # straight: measured 1.55 m vs 0.22 m at the knot, neighbours within 0.05 m
     assert moved[0.0][10] > 1.2
     assert moved[0.05][10] < 0.3 and np.delete(moved[0.05], 10)[5:16].max() < 0.15
 
@@ -336,5 +335,6 @@ def test_real_map_posterior_beats_the_prior(train_fits):
     _, reports = drive(est, hd, poses)
     assert max(r.n_ports for r in reports) >= 3                # the intersection's ports were in view
     iou_prior, iou_post = swath_iou(hd, model, path), swath_iou(hd, est.model, path)
-    # measured: prior 0.750, posterior 0.825 (the fit of the GT itself reaches 0.886 here)
+    # measured: prior 0.754, posterior 0.931 (0.825 before the width floor and the robust knot prior;
+    # the IoU fit of the GT itself, fit_hd_map, reaches 0.886 here)
     assert iou_post > iou_prior + 0.03, (iou_prior, iou_post)
