@@ -140,12 +140,12 @@ from src.estimators.hdmap_model import (
     CORNER,
     CORNER_K_MAX,
     LB,
-    RB,
     LINE,
     PORT_A,
     PORT_D,
     PORT_L,
     PORT_R,
+    RB,
     TANGENT_HALF_M,
     HDMapModel,
 )
@@ -170,7 +170,7 @@ class HDMapEstimatorParams:
     edge_step_m: float = 0.1                # ours: spacing of the oriented boundary cost's normal profile
     w_fold: float = 1.0                     # ours: weight of the squared shortfall of lb - rb below min_width_m
     min_width_m: float = 3.0                # ours: narrowest road cross-section the knots may take (one lane)
-    prior_huber_sigmas: float = 0.5         # ours: knots' prior term quadratic to this many sigmas, linear beyond (0 = Gaussian)
+    prior_huber_sigmas: float = 0.5         # ours: knots' prior quadratic to this many sigmas, linear beyond
     line_blur_m: float = 0.2                # ours: Gaussian sigma on the lane-line field (rounds its ridge)
     view_margin_m: float = 0.5              # ours: in view = all points this far inside the grid, with data
     port_samples: int = 5                   # ours: points along a port line (src.estimators.hdmap_render)
@@ -656,7 +656,7 @@ class _KnotProblem:
         self.w_fold = p.w_fold
         key = m.p_edge[knots] * (1 << 20) + m.p_knot[knots]
         rb, lb = np.flatnonzero(m.ptype[knots] == RB), np.flatnonzero(m.ptype[knots] == LB)
-        common, ia, ib = np.intersect1d(key[rb], key[lb], return_indices=True)
+        _, ia, ib = np.intersect1d(key[rb], key[lb], return_indices=True)
         self.fold_rb, self.fold_lb = rb[ia], lb[ib]
         self._profiles()
 
@@ -715,7 +715,6 @@ class _KnotProblem:
         if self.w_fold > 0 and self.fold_rb.size:
             short = np.maximum(self.est.params.min_width_m - (x[self.fold_lb] - x[self.fold_rb]), 0.0)
             cost += self.w_fold * np.sum(short * short)
-            grad = grad.copy()
             np.add.at(grad, self.fold_rb, 2.0 * self.w_fold * short)
             np.add.at(grad, self.fold_lb, -2.0 * self.w_fold * short)
         if self.T_pos.size:
