@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import json
 import subprocess
-from dataclasses import asdict
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
