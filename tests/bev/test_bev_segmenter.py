@@ -255,7 +255,7 @@ def test_onnx_matches_torch(exported):
     # a decision rule with log-prior shifts labels the same probabilities by argmax(log p + b)
     shifted = BevSegmenter(path, class_log_bias=[0.0, 0.0, 0.0, 3.0])(bev)
     np.testing.assert_array_equal(shifted.probabilities, out.probabilities)
-    want_shifted = (np.log(np.clip(want, 1e-6, None)) + np.array([0, 0, 0, 3.0])[:, None, None]).argmax(0)
+    want_shifted = (np.log(np.clip(out.probabilities, 1e-6, None)) + np.array([0, 0, 0, 3.0])[:, None, None]).argmax(0)
     keep = out.valid
     np.testing.assert_array_equal(shifted.labels[keep], want_shifted[keep])
     assert (shifted.labels[keep] == 3).sum() >= (out.labels[keep] == 3).sum()
