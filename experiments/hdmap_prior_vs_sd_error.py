@@ -84,6 +84,31 @@ def summary_line(out: dict, row: str) -> str:
             f"{iou['draw_mean_min'][-1]:.3f}-{iou['draw_mean_max'][-1]:.3f}) trace {trace['mean'][-1]:.3f}")
 
 
+def figure(out: dict, rows, n_seqs: int, draws: int, path: str) -> None:
+    """IoU and trace accuracy against the SD error (mean +- std over sequences and draws); with one
+    setting, each draw's mean against the draw instead."""
+    single = len(out["perturb_m"]) == 1
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for ax, m, bar, label in zip(axes, METRICS, (0.77, 0.87), ("road-region IoU", "vehicle trace accuracy")):
+        for r, style in zip(rows, ("s--", "v:", "o-", "D-", "^-")):
+            e = out["rows"][r][m]
+            if single:
+                ax.plot(range(draws), e["draw_means"][0], style, label=ROW_NAMES[r])
+            else:
+                ax.errorbar(out["perturb_m"], e["mean"], yerr=e["std"], fmt=style, capsize=3, label=ROW_NAMES[r])
+        ax.axhline(bar, color="0.5", ls=":", label=f"thesis prior ({bar})")
+        if m == "trace_accuracy":
+            ax.axhline(0.55, color="0.7", ls="-.", label="thesis Raw OSM (0.55)")
+        ax.set_xlabel(f"SD draw k (peak displacement {out['perturb_m'][0]:g} m; k = 0: the world's)" if single
+                      else "SD map error: peak displacement perturb_m (m)")
+        ax.set_ylabel(f"{label} (30 m swath)" if m == "iou" else label)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Against the SD error: {n_seqs} val / held-out sequences x {draws} SD draws"
+                 + (" (mean per draw)" if single else ""))
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 def one_lane(sd):
     """The SD map with every edge one lane, one-way: its Raw OSM is the centreline +- half a lane width."""
     return dataclasses.replace(sd, edges=[dataclasses.replace(e, lanes_forward=1, lanes_backward=0, oneway=True)
@@ -146,7 +171,8 @@ def main() -> None:
                 draw_means = [np.mean([v for n in contexts for v in vals[n][k]]) for k in range(args.draws)]
                 allv = [v for n in contexts for d in vals[n] for v in d]
                 e = entry.setdefault(m, {"mean": [], "std": [], "world_draw": [], "draw_mean_min": [],
-                                         "draw_mean_max": [], "per_map": {n: [] for n in contexts}})
+                                         "draw_mean_max": [], "draw_means": [], "per_map": {n: [] for n in contexts}})
+                e["draw_means"].append([round(float(v), 4) for v in draw_means])
                 e["mean"].append(round(float(np.mean(allv)), 4))
                 e["std"].append(round(float(np.std(allv)), 4))
                 e["world_draw"].append(round(float(draw_means[0]), 4))
@@ -157,19 +183,7 @@ def main() -> None:
         print(f"perturb {p:4.1f} m: " + ", ".join(summary_line(out, r) for r in rows), flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out + ".json").write_text(json.dumps(out, indent=2) + "\n")
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    for ax, m, bar, label in zip(axes, METRICS, (0.77, 0.87), ("road-region IoU", "vehicle trace accuracy")):
-        for r, style in zip(rows, ("s--", "v:", "o-", "D-", "^-")):
-            ax.errorbar(out["perturb_m"], out["rows"][r][m]["mean"], yerr=out["rows"][r][m]["std"], fmt=style,
-                        capsize=3, label=ROW_NAMES[r])
-        ax.axhline(bar, color="0.5", ls=":", label=f"thesis prior ({bar})")
-        if m == "trace_accuracy":
-            ax.axhline(0.55, color="0.7", ls="-.", label="thesis Raw OSM (0.55)")
-        ax.set_xlabel("SD map error: peak displacement perturb_m (m)")
-        ax.set_ylabel(f"{label} (30 m swath)" if m == "iou" else label)
-        ax.legend(fontsize=8)
-    fig.suptitle(f"Against the SD error: {len(seqs)} val / held-out sequences x {args.draws} SD draws")
-    fig.savefig(args.out + ".png", dpi=110, bbox_inches="tight")
+    figure(out, rows, len(seqs), args.draws, args.out + ".png")
     print(f"written {args.out}.json, .png")
 
 
