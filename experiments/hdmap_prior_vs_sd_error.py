@@ -12,14 +12,14 @@ the SD error the estimator removes. ``--maplite2`` adds MapLite 2.0 itself (the 
 the same estimator): the frames' SDT input channel is recomputed from each draw's SD map at the
 frame pose with the car-side ``sd_distance_channel`` (the world's own function and settings; the
 stored channel is reproduced within 8 mm), the other five channels are the recorded sensor data;
-draw k = 0 uses the stored frames as they are. One more row, ``raw_osm_one_lane``, reads the thesis's Raw OSM
-literally ("inflating the OpenStreetMap road centerlines a fixed nominal lane width": one lane
-width in all, whatever the lane count; the benchmark's Raw OSM gives 3.5 m per lane and
-direction), so the thesis's trace accuracies (Raw OSM 0.55, Prior 0.87) can be matched to an SD
-error: IoU and trace accuracy are reported for every row.
+draw k = 0 uses the stored frames as they are. One more row, ``raw_osm_one_lane``, reads the
+thesis's Raw OSM literally ("inflating the OpenStreetMap road centerlines a fixed nominal lane
+width": one lane width in all, whatever the lane count; the benchmark's Raw OSM gives 3.5 m per
+lane and direction), so the thesis's trace accuracies (Raw OSM 0.55, Prior 0.87) can be matched
+to an SD error: IoU and trace accuracy are reported for every row.
 
-`python experiments/hdmap_prior_vs_sd_error.py [--perturb 0 2 4 5 6 8] [--draws 1] [--oracle] [--maplite2]`
--> experiments/results/hdmap_prior_vs_sd_error.{json,png}
+`python experiments/hdmap_prior_vs_sd_error.py [--perturb 0 2 4 5 6 8] [--draws 1] [--oracle] [--maplite2]
+[--out PATH]` -> experiments/results/hdmap_prior_vs_sd_error.{json,png} (or PATH.{json,png})
 """
 
 from __future__ import annotations
