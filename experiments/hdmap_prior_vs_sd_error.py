@@ -121,6 +121,8 @@ def main() -> None:
     ap.add_argument("--draws", type=int, default=1, help="displacement fields per setting (k = 0: the world's)")
     ap.add_argument("--oracle", action="store_true", help="also run the estimator on ground-truth labels")
     ap.add_argument("--maplite2", action="store_true", help="also run MapLite 2.0 (segmenter + estimator)")
+    ap.add_argument("--estimator", type=json.loads, default={},
+                    help='overrides of configs/estimator/hdmap.yaml as JSON, e.g. \'{"max_step_m": 7.5}\'')
     ap.add_argument("--data-root", default=str(ROOT / "data" / "bev_synth_osm"))
     ap.add_argument("--prior", default=str(ROOT / "data" / "maplite_prior.json"))
     ap.add_argument("--out", default=str(ROOT / "experiments" / "results" / "hdmap_prior_vs_sd_error"))
@@ -129,7 +131,8 @@ def main() -> None:
         ap.error(f"--draws {args.draws}: expected at least 1")
     bench = OmegaConf.load(ROOT / "configs" / "benchmark" / "hdmap.yaml")
     b = OmegaConf.create({"prior": args.prior, "corner_round": None,
-                          "estimator_config": str(ROOT / "configs" / "estimator" / "hdmap.yaml"), "estimator": {},
+                          "estimator_config": str(ROOT / "configs" / "estimator" / "hdmap.yaml"),
+                          "estimator": args.estimator,
                           **{k: bench[k] for k in ("raw_osm_lane_width_m", "swath_half_width_m", "eval_resolution_m",
                                                    "delta_max_m")}})
     dataset, contexts, seqs = read_sequences(args.data_root, ("val", "heldout"))

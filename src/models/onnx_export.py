@@ -9,6 +9,7 @@ TorchScript exporter (``dynamo=False``), which needs no extra package.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -56,7 +57,7 @@ def export_onnx(
     model = model.eval().cpu()
     examples = tuple(t.detach().cpu().float() for t in _as_tuple(example_inputs))
     dynamic_axes = {name: {0: "batch"} for name in (*input_names, *output_names)}
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp = path.with_suffix(f"{path.suffix}.{os.getpid()}.tmp")   # per process: concurrent exports of one path
     with torch.no_grad():
         torch.onnx.export(
             model, examples, str(tmp), input_names=list(input_names), output_names=list(output_names),
