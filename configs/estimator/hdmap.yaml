@@ -37,7 +37,11 @@ line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rou
 view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
 port_samples: 5            # ours: points along a port line (as src/estimators/hdmap_render.py)
 max_step_sigmas: 3.0       # ours: a parameter moves at most 3 prior sigmas per frame ...
-max_step_m: 5.0            # ours: ... and at most 5 m ...
+max_step_m: 7.5            # ours: ... and at most 7.5 m (metre parameters) ... With the robust knot prior the step
+                           #   bound is what limits a knot seen in one or two frames. MapLite 2.0 IoU over 8 SD
+                           #   draws at 8 m, val Anglet (all 10 sequences): 5 m 0.934 (0.941), 7.5 m 0.948
+                           #   (0.947), 10 m 0.946 (0.946); on the benchmark's own draw, Anglet 0.9665 / 0.9646
+                           #   / 0.9663
 max_step_rad: 0.5          # ours: ... or 0.5 rad (port angles)
 min_port_half_m: 0.5       # ours: port_r / port_l >= 0.5 m
 max_port_angle_rad: 1.2    # ours: |port_a| <= 1.2 rad

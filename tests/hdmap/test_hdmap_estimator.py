@@ -193,8 +193,8 @@ def test_a_robust_prior_lets_one_frame_move_a_knot_past_the_gaussian_cap(straigh
     of a consistent measurement (w_mu[0] / delta_max per metre) balances the prior's at
     e = w_mu[0] / delta_max * sigma^2 / w_mu[1] = 0.1 * 9 / 0.2 = 4.5 m, so the boundaries stop
     there; with the Huber prior (linear beyond 0.5 sigma: slope 0.2 * 0.5 / 3 = 0.033 < 0.1 per
-    metre) they go on to the frame's step bound, min(3 sigma, 5 m) = 5 m. Within 0.5 sigma the two
-    priors are the same term."""
+    metre) they go on to the frame's step bound, here min(3 sigma, max_step_m = 5 m) = 5 m. Within
+    0.5 sigma the two priors are the same term."""
     sd = derive_sd_map(straight_road, 0.0)
     fit = fit_hd_map(straight_road, sd, iou_resolution_m=0)
     m = fit.model
@@ -203,7 +203,7 @@ def test_a_robust_prior_lets_one_frame_move_a_knot_past_the_gaussian_cap(straigh
     pose = np.array([0.0, -3.3, 0.0])
     moved = {}
     for c in (0.0, 0.5):
-        est = HDMapEstimator(prior, HDMapEstimatorParams(prior_huber_sigmas=c).validate())
+        est = HDMapEstimator(prior, HDMapEstimatorParams(prior_huber_sigmas=c, max_step_m=5.0).validate())
         seen, _ = drive(est, straight_road, [pose])
         sel = (seen == 1) & np.isin(m.ptype, (RB, LB)) & ~terminal_knots(m)
         assert sel.sum() >= 10
