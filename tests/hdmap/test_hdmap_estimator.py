@@ -184,7 +184,7 @@ def test_a_prior_beyond_the_far_edge_does_not_fold_the_road(straight_road):
         sel = (seen[ek.rb] >= 2) & (seen[ek.lb] >= 2) & (np.abs(ek.s - 50.0) <= 30.0)
         assert sel.sum() >= 8
         widths[w_fold] = (est.model.mean[ek.lb] - est.model.mean[ek.rb])[sel]
-    assert widths[0.0].min() < 0.0                                # folded without the floor (measured -22.9 m)
+    assert widths[0.0].min() < 0.0                                # folded without the floor (measured -27.5 m)
     assert widths[1.0].min() >= 2.5, widths[1.0].min()            # measured: 2.95 m
 
 
@@ -335,6 +335,6 @@ def test_real_map_posterior_beats_the_prior(train_fits):
     _, reports = drive(est, hd, poses)
     assert max(r.n_ports for r in reports) >= 3                # the intersection's ports were in view
     iou_prior, iou_post = swath_iou(hd, model, path), swath_iou(hd, est.model, path)
-    # measured: prior 0.754, posterior 0.931 (0.825 before the width floor and the robust knot prior;
+    # measured: prior 0.754, posterior 0.925 (0.825 before the width floor, robust knot prior and 7.5 m step;
     # the IoU fit of the GT itself, fit_hd_map, reaches 0.886 here)
     assert iou_post > iou_prior + 0.03, (iou_prior, iou_post)

@@ -182,7 +182,7 @@ def test_starnberg_second_traversal_from_the_saved_posterior(train_fits, tmp_pat
     drive(second, hd, poses(paths[110]))
     both = np.concatenate(list(paths.values()))
     ious = [swath_iou(hd, m, both) for m in (model, first.model, second.model)]
-    # measured: prior 0.774, first pass 0.879, second pass 0.939 (before the estimator's width floor
-    # and robust knot prior: 0.773 / 0.833 / 0.891, lane 110 from the prior alone 0.857, with any of
-    # the intersection's other four lanes second a gain over the first pass of 0.015-0.054)
+    # measured: prior 0.774, first pass 0.879, second pass 0.938 (before the estimator's width floor,
+    # robust knot prior and 7.5 m step: 0.773 / 0.833 / 0.891, lane 110 from the prior alone 0.857, with
+    # any of the intersection's other four lanes second a gain over the first pass of 0.015-0.054)
     assert ious[0] < ious[1] < ious[2] - 0.03, ious
