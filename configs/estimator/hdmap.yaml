@@ -14,7 +14,8 @@ prior_huber_sigmas: 0.5    # ours, beyond the thesis: the knots' prior term is t
                            #   within 0.5 sigma and linear beyond (Huber; 0 = the thesis's Gaussian): OSM offsets are
                            #   heavy-tailed, and a prior that pulls back harder the further the evidence moves a
                            #   knot caps its move per frame at w_mu[0] / delta_max * sigma^2 / w_mu[1] (~4 m for
-                           #   the fitted sigma ~2.9 m), so a knot seen in few frames stays metres off. Oracle IoU (max_step_m 5)
+                           #   the fitted sigma ~2.9 m), so a knot seen in few frames stays metres off. With
+                           #   max_step_m 5: Oracle IoU
                            #   on 4 SD draws at 8 m, val Anglet (all 10): Gaussian 0.903 (0.926); 1.5: 0.903
                            #   (0.925); 1.0: 0.908 (0.928); 0.75: 0.914 (0.931); 0.5: 0.918 (0.933); 0.25: 0.921
                            #   (0.934). MapLite 2.0 on the benchmark's draw, val Anglet: 0.9654 / 0.9655 / 0.9665 /
@@ -30,8 +31,8 @@ w_fold: 1.0                # ours: weight of the squared shortfall of a cross-se
 min_width_m: 3.0           #   min_width_m (one lane), for knots whose rb and lb are both in view: with the SD
                            #   map off by more than the road width a boundary can start beyond the far edge,
                            #   and the oriented cost then walks it across its partner (a folded, bow-tie road).
-                           #   Oracle IoU over 4 SD draws at the world's 8 m (draws 0 / 3 / 5 / 6; max_step_m 5), val Anglet /
-                           #   all 10 sequences: off 0.910 (all); w 1, 2 m 0.919; w 1, 3 m 0.903 / 0.926;
+                           #   With max_step_m 5: Oracle IoU over 4 SD draws at the world's 8 m (draws 0 / 3 /
+                           #   5 / 6), val Anglet / all 10 sequences: off 0.910 (all); w 1, 2 m 0.919; w 1, 3 m 0.903 / 0.926;
                            #   w 10, 2 m 0.902 / 0.925; w 10, 3 m 0.903 / 0.926; w 10, 4 m 0.903 / 0.925
 line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rounds the ridge of a 1-2 cell line
 view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
