@@ -32,7 +32,8 @@ min_width_m: 3.0           #   min_width_m (one lane), for knots whose rb and lb
                            #   map off by more than the road width a boundary can start beyond the far edge,
                            #   and the oriented cost then walks it across its partner (a folded, bow-tie road).
                            #   With max_step_m 5: Oracle IoU over 4 SD draws at the world's 8 m (draws 0 / 3 /
-                           #   5 / 6), val Anglet / all 10 sequences: off 0.910 (all); w 1, 2 m 0.919; w 1, 3 m 0.903 / 0.926;
+                           #   5 / 6), val Anglet / all 10 sequences: off 0.910 (all); w 1, 2 m 0.919;
+                           #   w 1, 3 m 0.903 / 0.926;
                            #   w 10, 2 m 0.902 / 0.925; w 10, 3 m 0.903 / 0.926; w 10, 4 m 0.903 / 0.925
 line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rounds the ridge of a 1-2 cell line
 view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
