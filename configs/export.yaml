@@ -3,8 +3,10 @@ defaults:
   - _self_
   - paths: default
   - hydra: default
-  # models that need data settings (e.g. svm's feature config) select their data group
+  # models that need data settings (e.g. svm's feature config) select their data group, and
+  # models that train with their own trainer select it (bev_deeplab: cpu_bf16); export uses neither
   - data: null
+  - trainer: null
   - model: lgprnet
 
 task_name: export

@@ -5,8 +5,8 @@ defaults:
   - data: grounded
   - world@synthetic: lgpr
   - _self_
-  - model: lgprnet
   - trainer: default
+  - model: lgprnet          # after trainer: a model config may override /trainer (bev_deeplab: cpu_bf16)
   - logger: csv
   - callbacks: default
   - experiment: null

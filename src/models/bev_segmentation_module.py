@@ -113,7 +113,7 @@ class BevSegmentationModule(L.LightningModule):
                  class_weight_power: float = 0.5, aux_weight: float = 0.4, dice_weight: float = 0.0,
                  dice_classes: list | None = None, dice_class_weights: list | None = None,
                  example_shape: tuple[int, int] = (128, 128), torch_threads: int | None = None,
-                 ema_decay: float | None = None):
+                 ema_decay: float | None = None, channels_last: bool = False):
         super().__init__()
         net, class_weights, example_shape = plain(net), plain(class_weights), plain(example_shape)
         dice_classes = plain(dice_classes) or ["lane_line"]
@@ -184,8 +184,22 @@ class BevSegmentationModule(L.LightningModule):
         """Normalised (B, 6, H, W) -> class probabilities (B, 4, H, W) (the exported graph)."""
         return torch.softmax(self.eval_net()(x), dim=1)
 
+    def on_fit_start(self) -> None:
+        if self.hparams.channels_last:
+            # NHWC convolutions: with bf16 autocast on a CPU with AMX, 0.41 s instead of 0.59 s per
+            # default training step (fp32 NCHW: 1.00 s); parameters keep their values and names
+            self.net.to(memory_format=torch.channels_last)
+            if self.ema_net is not None:
+                self.ema_net.to(memory_format=torch.channels_last)
+
+    def _layout(self, x: torch.Tensor) -> torch.Tensor:
+        return x.contiguous(memory_format=torch.channels_last) if self.hparams.channels_last else x
+
     def _loss(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        logits, aux = self.net(x, with_aux=True)
+        logits, aux = self.net(self._layout(x), with_aux=True)
+        # losses in float32 whatever the autocast precision (bf16 / fp16 logits lose the small
+        # probabilities the class weights and Dice depend on)
+        logits, aux = logits.float(), (aux.float() if aux is not None else None)
         loss = masked_cross_entropy(logits, y, self.class_weight)
         if self.hparams.dice_weight:
             loss = loss + self.hparams.dice_weight * masked_dice_loss(logits, y, self._dice_idx,
@@ -214,7 +228,7 @@ class BevSegmentationModule(L.LightningModule):
         self._counts = torch.zeros(len(CLASSES), len(CLASSES), dtype=torch.long)
 
     def _eval_step(self, stage: str, batch) -> None:
-        logits = self.eval_net()(batch["x"])
+        logits = self.eval_net()(self._layout(batch["x"])).float()
         loss = masked_cross_entropy(logits, batch["y"], self.class_weight)
         self.log(f"{stage}/loss", loss, batch_size=len(batch["x"]))
         self._counts += confusion(logits.argmax(1), batch["y"], len(CLASSES)).cpu()

@@ -17,7 +17,7 @@ Returns the value of ``monitor`` (for Hydra sweepers) or None.
 from __future__ import annotations
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 from rich.console import Console
 
 from src.tasks.data import pack_grounded
@@ -26,11 +26,28 @@ from src.utils.instantiate import instantiate_group
 console = Console()
 
 
+def _cpu_precision(cfg: DictConfig) -> None:
+    """bf16 autocast only where the CPU has bf16 units (src.utils.precision)."""
+    import torch
+
+    from src.utils.precision import cpu_has_bf16, resolve_cpu_precision
+
+    if not str(cfg.trainer.get("precision", "")).startswith("bf16"):
+        return
+    precision, note = resolve_cpu_precision(cfg.trainer.precision, str(cfg.trainer.get("accelerator", "auto")),
+                                            torch.cuda.is_available(), cpu_has_bf16())
+    if note:
+        console.print(f"[yellow]{note}[/yellow]")
+        with open_dict(cfg.trainer):
+            cfg.trainer.precision = precision
+
+
 def fit(cfg: DictConfig) -> float | None:
     """Instantiate datamodule, model, loggers, callbacks, trainer; fit and optionally test."""
     import lightning as L
 
     L.seed_everything(cfg.seed, workers=True)
+    _cpu_precision(cfg)
     datamodule = hydra.utils.instantiate(cfg.data, _recursive_=False)
     model = hydra.utils.instantiate(cfg.model, _recursive_=False)
     trainer = hydra.utils.instantiate(

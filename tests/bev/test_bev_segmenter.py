@@ -223,6 +223,29 @@ def test_one_training_step_reduces_the_loss():
     assert after.item() < before.item()
 
 
+def test_bf16_channels_last_training_on_cpu(tiny_bev, tmp_path):
+    """trainer=cpu_bf16 + model.channels_last: NHWC weights, float32 losses, and the export still
+    matches torch in float32."""
+    torch.manual_seed(0)
+    dm = _dm(tiny_bev)
+    module = BevSegmentationModule(net=TINY_NET, lr=1e-3, schedule="constant", channels_last=True, ema_decay=0.9)
+    trainer = L.Trainer(accelerator="cpu", precision="bf16-mixed", max_steps=3, limit_val_batches=1, logger=False,
+                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                        default_root_dir=tmp_path)
+    trainer.fit(module, datamodule=dm)
+    for net in (module.net, module.ema_net):
+        assert net.first_conv.weight.is_contiguous(memory_format=torch.channels_last)
+    assert torch.isfinite(trainer.callback_metrics["train/loss"]) and int(module.ema_updates) == 3
+    x, y = normalised_batch(2)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        loss, logits = module._loss(x, y)
+    assert loss.dtype == torch.float32 and logits.dtype == torch.float32
+    module.eval()
+    report = export_onnx(module, module.example_input_array, tmp_path / "nhwc.onnx", *module.onnx_io_names(),
+                         metadata=module.onnx_metadata())
+    assert report.max_abs_diff <= 1e-4
+
+
 # ---- export and runtime ----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def exported(tiny_bev, tmp_path_factory):
