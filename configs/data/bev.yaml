@@ -13,8 +13,9 @@ crop: null                  # ours: whole 256 x 256 frames (intersections need t
                             # intersection accuracy over 160-cell crops at equal cost); N = random N x N crops
 batch_size: 2               # ours: 44 steps/epoch instead of 22 at the same cost (held-out, with model.dice_weight
                             # 0.5 on lane lines: lane line 0.650 -> 0.751, intersection 0.896 -> 0.867, overall 0.933 -> 0.930)
-crops_per_epoch: 88         # ours: training items (frames or crops) drawn per epoch; 10 x 88 whole frames
-                            # = ~10-11 CPU min at torch_threads 1 (48: ~6 min), inside the 15 min CPU budget
+crops_per_epoch: 352        # ours: training items (frames or crops) drawn per epoch; 10 x 352 whole frames
+                            # = ~10 min on 2 cores with the model's bf16 + NHWC steps (configs/model/bev_deeplab.yaml;
+                            # 88 before those, in float32 on one thread), inside the 15 min CPU budget
 oversample: null            # ours: {class: factor}: train frames whose labels contain the class are drawn factor x
                             # as often (only the Karlsruhe train map has intersections; 85 of 185 frames). Held-out,
                             # default model, {intersection: 3.0} (~63 % of drawn frames instead of ~46 %):

@@ -4,6 +4,7 @@
 # default on the BEV world; `experiment=bev_deeplab_full` is the thesis-sized ResNet-101 on GPU.
 defaults:
   - override /data: bev
+  - override /trainer: cpu_bf16   # ours: bf16 autocast; float32 on CPUs without bf16 units (src/utils/precision.py)
 
 model:
   _target_: src.models.bev_segmentation_module.BevSegmentationModule
@@ -44,6 +45,17 @@ model:
                              # EMA - raw over these 4 runs: intersection +0.09, lane line +0.06 (road -0.04); validation is smooth from epoch 4
   aux_weight: 0.4             # torchvision's aux loss weight (used when net.aux)
   example_shape: [128, 128]   # replaced by the dataset's grid at setup (the exported ONNX input H, W)
-  torch_threads: 1            # ours: one intra-op thread per process on the shared 2-core CPU; null = torch default
+  torch_threads: null         # ours: torch's default, every core (1 = one intra-op thread per process)
+  channels_last: true         # ours: NHWC activations. Per default training step (batch 2, 256 x 256) on this
+                              # project's AMX CPU: 1 thread fp32 1.00 s, bf16 0.59 s, bf16 + NHWC 0.41 s;
+                              # 2 threads 0.55 / 0.32 / 0.25 s. The 4x faster step buys 4x the frames
+                              # (data.crops_per_epoch 88 -> 352) in the same ~10 min. Held-out Starnberg, seeds
+                              # 42 / 1 / 2 (overall / road / intersection / lane line, mIoU):
+                              #   0.962 / 0.878 / 0.939 / 0.784, 0.820 (chosen run: the default seed)
+                              #   0.964 / 0.892 / 0.930 / 0.827, 0.825;  0.962 / 0.909 / 0.899 / 0.819, 0.818
+                              #   mean 0.963 / 0.893 / 0.922 / 0.810, 0.821; fp32 at 88 frames per epoch,
+                              #   seeds 0 / 1 / 2: mean 0.957 / 0.876 / 0.913 / 0.735
+                              # bf16 alone, 88 frames, 1 thread: 0.956 / 0.875 / 0.907 / 0.740 (as fp32);
+                              # 176 frames, 1 thread, 3 seeds: mean 0.959 / 0.904 / 0.886 / 0.812, 0.804
 
 monitor: val/loss
