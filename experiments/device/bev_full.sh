@@ -49,7 +49,8 @@ import torch, lightning, hydra, pyproj, osmium, lanelet2, onnxruntime  # noqa: F
 print("torch", torch.__version__, "cuda", torch.cuda.is_available(),
       torch.cuda.get_device_name(0) if torch.cuda.is_available() else "")
 EOF
-command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader || true
+command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
+  --format=csv,noheader || true
 
 if [ "$SMOKE" = 1 ]; then
   TRAIN=(model=bev_deeplab experiment=bev_deeplab_full trainer.accelerator=cpu trainer.precision=32-true
@@ -75,9 +76,10 @@ probe_json=$($PY experiments/device/probe_bev_throughput.py "${TRAIN[@]}" "${PRO
 echo "$probe_json" | tee "$OUT/probe.json"
 crops=$($PY -c "import json, sys; print(json.loads(sys.argv[1])['crops_per_epoch'])" "$probe_json")
 left=$(( BUDGET_S - $(elapsed) - EVAL_RESERVE_S ))
-epochs=$($PY -c "import json, sys; p = json.loads(sys.argv[1]); n = int(float(sys.argv[2]) * p['images_per_s'] * $SAFETY / $crops); print(max(1, min(n, 60)))" "$probe_json" "$left")
+epochs=$($PY -c "import json, sys; p = json.loads(sys.argv[1])
+n = int(float(sys.argv[2]) * p['images_per_s'] * $SAFETY / $crops); print(max(1, min(n, 60)))" "$probe_json" "$left")
 [ "$SMOKE" = 1 ] && epochs=1
-log "training: ${left}s left for training -> $epochs epochs of $crops frames (probe $(echo "$probe_json" | cut -c1-60)...)"
+log "training: ${left}s left -> $epochs epochs of $crops frames (probe $(echo "$probe_json" | cut -c1-60)...)"
 run_dir=$RUN_ROOT/bev_deeplab_full
 rm -rf "$run_dir"
 # max_time is the backstop only: the epochs are sized so that the cosine schedule completes
@@ -88,7 +90,7 @@ $PY train.py "${TRAIN[@]}" model.epochs="$epochs" trainer.max_epochs="$epochs" \
 log "trained"
 ckpt=$run_dir/checkpoints/last.ckpt
 [ -f "$ckpt" ] || ckpt=$(ls -t "$run_dir"/checkpoints/*.ckpt | head -1)
-cp "$run_dir"/csv/metrics.csv "$OUT/metrics.csv" 2>/dev/null || find "$run_dir" -name metrics.csv -exec cp {} "$OUT/metrics.csv" \;
+find "$run_dir" -name metrics.csv -exec cp {} "$OUT/metrics.csv" \;
 
 $PY evaluate.py benchmark=bev_segmentation benchmark.checkpoint="$ckpt" benchmark.runs_dir="$RUN_ROOT" \
   benchmark.data_root="$DATA_ROOT" benchmark.output_dir="$OUT" benchmark.threads="$WORKERS" "${EVAL[@]}"

@@ -4,7 +4,7 @@
 the cosine schedule's epoch budget ends inside the device time instead of being cut by a timer.
 The net is built from the same Hydra config the run trains (``train.py`` overrides pass through),
 fed random batches of the training shape, and timed over ``--steps`` optimiser steps after
-``--warmup`` (mixed precision when the trainer asks for it). Data loading is not included: the
+``--warmup`` (mixed precision when the trainer asks for it, NHWC when the model does). Data loading is not included: the
 caller applies a safety factor. Prints one JSON line:
 {"images_per_s", "step_ms", "batch", "shape", "crops_per_epoch", "device", "precision", "backbone", "decoder"}.
 
@@ -37,12 +37,13 @@ def compose(overrides: list[str]):
 
 
 def probe(net: torch.nn.Module, batch: int, shape: tuple[int, int], steps: int, warmup: int, device: str,
-          amp: bool, aux: bool) -> float:
+          amp: bool, aux: bool, channels_last: bool = False) -> float:
     """Seconds per optimiser step (forward, cross-entropy, backward, AdamW) on random input."""
-    net = net.to(device).train()
+    layout = torch.channels_last if channels_last else torch.contiguous_format
+    net = net.to(device, memory_format=layout).train()
     opt = torch.optim.AdamW(net.parameters(), lr=1e-4)
     scaler = torch.amp.GradScaler(device, enabled=amp and device == "cuda")
-    x = torch.randn(batch, 6, *shape, device=device)
+    x = torch.randn(batch, 6, *shape, device=device).contiguous(memory_format=layout)
     y = torch.randint(0, 4, (batch, *shape), device=device)
 
     def step():
@@ -85,11 +86,13 @@ def main() -> None:
     device = "cuda" if torch.cuda.is_available() and cfg.trainer.get("accelerator") in ("gpu", "cuda", "auto") \
         else "cpu"
     amp = "16" in str(cfg.trainer.get("precision", "32"))
-    seconds = probe(net, batch, shape, args.steps, args.warmup, device, amp, bool(net_cfg.get("aux")))
+    seconds = probe(net, batch, shape, args.steps, args.warmup, device, amp, bool(net_cfg.get("aux")),
+                    bool(cfg.model.get("channels_last", False)))
     print(json.dumps({"images_per_s": round(batch / seconds, 2), "step_ms": round(1e3 * seconds, 2),
-                      "batch": batch, "shape": list(shape), "crops_per_epoch": int(cfg.data.crops_per_epoch), "device": torch.cuda.get_device_name(0)
-                      if device == "cuda" else "cpu", "precision": "16-mixed" if amp and device == "cuda"
-                      else "32", "backbone": net_cfg["backbone"], "decoder": bool(net_cfg.get("decoder"))}))
+                      "batch": batch, "shape": list(shape), "crops_per_epoch": int(cfg.data.crops_per_epoch),
+                      "device": torch.cuda.get_device_name(0) if device == "cuda" else "cpu",
+                      "precision": "16-mixed" if amp and device == "cuda" else "32",
+                      "backbone": net_cfg["backbone"], "decoder": bool(net_cfg.get("decoder"))}))
 
 
 if __name__ == "__main__":
