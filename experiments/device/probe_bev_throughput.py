@@ -4,8 +4,8 @@
 the cosine schedule's epoch budget ends inside the device time instead of being cut by a timer.
 The net is built from the same Hydra config the run trains (``train.py`` overrides pass through),
 fed random batches of the training shape, and timed over ``--steps`` optimiser steps after
-``--warmup`` (mixed precision when the trainer asks for it, NHWC when the model does). Data loading is not included: the
-caller applies a safety factor. Prints one JSON line:
+``--warmup`` (mixed precision when the trainer asks for it, NHWC when the model does). Data loading
+is not included: the caller applies a safety factor. Prints one JSON line:
 {"images_per_s", "step_ms", "batch", "shape", "crops_per_epoch", "device", "precision", "backbone", "decoder"}.
 
     python experiments/device/probe_bev_throughput.py model=bev_deeplab experiment=bev_deeplab_full [--steps 20]
