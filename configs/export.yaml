@@ -1,4 +1,4 @@
-# python export.py model=<name> ckpt_path=/path/to/last.ckpt [output_path=...]
+# python export.py model=<name> ckpt_path=/path/to/best.ckpt [output_path=...]
 defaults:
   - _self_
   - paths: default

@@ -8,7 +8,7 @@ from the BEV world when data/bev_synth_osm exists, else a random frame of the mo
   torch_default      the same with torch's default threads;
 and reports medians of wall clock and process CPU time (on a shared machine the CPU time is the
 cost without the wait for a core) and torch / ONNX ratios. Uses the trained checkpoint
-logs/train/runs/bev_deeplab/checkpoints/last.ckpt when present, else a freshly initialised
+logs/train/runs/bev_deeplab/checkpoints/best.ckpt when present, else a freshly initialised
 network of the default config (inference cost does not depend on the weights).
 
 Usage: python experiments/bench_bev_segmenter.py [--repeats 11] [--ckpt PATH]
@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np
 import torch
 
+from src.utils.checkpoints import selected_checkpoint
 from src.utils.timing import median_time
 
 
@@ -39,7 +40,7 @@ def _module(ckpt: str | None):
 
     from src.models.bev_segmentation_module import BevSegmentationModule
 
-    path = Path(ckpt) if ckpt else ROOT / "logs" / "train" / "runs" / "bev_deeplab" / "checkpoints" / "last.ckpt"
+    path = Path(ckpt) if ckpt else selected_checkpoint(ROOT / "logs" / "train" / "runs" / "bev_deeplab")
     if path.is_file():
         return BevSegmentationModule.load_from_checkpoint(str(path), map_location="cpu").eval(), str(path)
     cfg = OmegaConf.load(ROOT / "configs" / "model" / "bev_deeplab.yaml").model

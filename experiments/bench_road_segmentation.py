@@ -33,6 +33,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import torch
 
+from src.utils.checkpoints import selected_checkpoint
 from src.utils.timing import median_time
 
 THESIS_SVM_S = 0.19
@@ -60,7 +61,7 @@ def _scan(path: str | None):
 def _module(name: str):
     from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
 
-    ckpt = ROOT / "logs" / "train" / "runs" / f"road_{name}" / "checkpoints" / "last.ckpt"
+    ckpt = selected_checkpoint(ROOT / "logs" / "train" / "runs" / f"road_{name}")
     cls = RoadSVMModule if name == "svm" else RoadNetModule
     if ckpt.is_file():
         return cls.load_from_checkpoint(str(ckpt), map_location="cpu").eval(), str(ckpt)

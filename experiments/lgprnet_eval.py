@@ -9,7 +9,7 @@ Two evaluations of a trained checkpoint (thesis 5.7.4 protocol on the synthetic 
    after a no-fix, searched over +-``--acquire-m`` along the track; the benchmark's tracking gate
    and window phases).
 
-python experiments/lgprnet_eval.py --ckpt logs/train/runs/.../checkpoints/last.ckpt [--onnx model.onnx]
+python experiments/lgprnet_eval.py --ckpt logs/train/runs/.../checkpoints/best.ckpt [--onnx model.onnx]
 Writes experiments/results/lgprnet_eval.json.
 """
 

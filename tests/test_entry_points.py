@@ -35,6 +35,27 @@ def test_train_writes_checkpoint_and_csv_log(trained):
     assert metrics and "val/loss" in metrics[0].read_text().splitlines()[0]
 
 
+def test_train_keeps_the_latest_and_the_val_selected_checkpoint(tmp_path):
+    """last.ckpt is the final epoch (to resume from), best.ckpt the epoch the monitor chose. The
+    monitor's mode is flipped to max so that the two differ (the toy's val loss falls), which
+    Lightning's own save_last would not show: it rewrites last.ckpt only when the best improves."""
+    import csv
+
+    import torch
+
+    _run("train.py", "model=toy", "data=toy", "trainer=cpu", "trainer.max_epochs=3",
+         "callbacks.model_checkpoint.mode=max", tmp=tmp_path)
+    ckpts = tmp_path / "train" / "checkpoints"
+    latest = torch.load(ckpts / "last.ckpt", map_location="cpu", weights_only=False)
+    chosen = torch.load(ckpts / "best.ckpt", map_location="cpu", weights_only=False)
+    assert latest["epoch"] == 2  # trainer.max_epochs=3
+    (metrics,) = (tmp_path / "train" / "csv").rglob("metrics.csv")
+    with metrics.open() as f:
+        losses = {int(r["epoch"]): float(r["val/loss"]) for r in csv.DictReader(f) if r.get("val/loss")}
+    assert sorted(losses) == [0, 1, 2]
+    assert chosen["epoch"] == max(losses, key=losses.get) != 2
+
+
 def test_train_resumes_from_checkpoint(trained, tmp_path):
     _, ckpt = trained
     result = _run("train.py", "model=toy", "data=toy", "trainer=cpu", "trainer.max_epochs=4",

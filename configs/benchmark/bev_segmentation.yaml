@@ -5,7 +5,7 @@
 name: bev_segmentation
 data_root: ${paths.data_dir}/bev_synth_osm
 runs_dir: ${paths.log_dir}/train/runs
-checkpoint: null          # null: ${benchmark.runs_dir}/bev_deeplab/checkpoints/last.ckpt (trained if missing)
+checkpoint: null          # null: ${benchmark.runs_dir}/bev_deeplab/checkpoints/best.ckpt (trained if missing)
 train_overrides: []       # extra train.py overrides for that training run
 limit_frames: null        # null: every frame of the held-out map
 threads: 1                # ONNX intra-op threads (runtime per frame is reported)

@@ -13,7 +13,7 @@ rows: [raw_osm, prior, maplite2, oracle]
 prior: ${paths.data_dir}/maplite_prior.json
 prior_train_overrides: [] # extra train.py overrides when the prior is fitted here
 runs_dir: ${paths.log_dir}/train/runs
-checkpoint: null          # null: ${benchmark.runs_dir}/bev_deeplab/checkpoints/last.ckpt (trained if missing)
+checkpoint: null          # null: ${benchmark.runs_dir}/bev_deeplab/checkpoints/best.ckpt (trained if missing)
 train_overrides: []       # extra train.py overrides for that segmenter training run
 threads: 1                # ONNX intra-op threads
 estimator_config: ${paths.root_dir}/configs/estimator/hdmap.yaml   # HDMapEstimatorParams (defaults if absent)

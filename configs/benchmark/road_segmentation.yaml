@@ -7,7 +7,7 @@ name: road_segmentation
 models: [svm, sparseconv, pointnet]
 data_root: ${paths.data_dir}/lidar_synth
 runs_dir: ${paths.log_dir}/train/runs
-checkpoints:                 # null: ${benchmark.runs_dir}/road_<model>/checkpoints/last.ckpt (trained if missing)
+checkpoints:                 # null: ${benchmark.runs_dir}/road_<model>/checkpoints/best.ckpt (trained if missing)
   svm: null
   sparseconv: null
   pointnet: null

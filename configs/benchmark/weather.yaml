@@ -8,7 +8,7 @@ every: 2                 # localize every k-th LGPR frame (1: the sensor's 126 H
 max_frames: 0            # 0: whole run; > 0: at most this many localized frames per target run
 # LGPRNet ONNX file (written by `python export.py model=lgprnet ckpt_path=...`); null: the benchmark
 # evaluates the correlation localizer only and says so in weather.json ("lgprnet": null + reason)
-lgprnet_onnx: null      # e.g. benchmark.lgprnet_onnx=logs/train/runs/<time>/checkpoints/last.onnx
+lgprnet_onnx: null      # e.g. benchmark.lgprnet_onnx=logs/train/runs/<time>/checkpoints/best.onnx
 lgprnet_min_probability: 0.5
 lgprnet_lost_after_s: 0.5      # as the correlation localizer (configs/estimator/lgpr_correlation.yaml): then back to GPS
 lgprnet_velocity_window_s: 0.25 # as the correlation localizer: constant-velocity prior from the fixes of this window

@@ -1,11 +1,29 @@
-# Checkpointing (resumable with ckpt_path=...), learning-rate log and a rich progress bar.
+# Checkpoints, learning-rate log and a rich progress bar. Two checkpoints in checkpoints/:
+# - best.ckpt: the weights of the epoch with the lowest ${monitor} (model selection on the val split);
+#   what the benchmarks score (src/utils/checkpoints.py).
+# - last.ckpt: the latest epoch's weights and state, rewritten every epoch; resume with ckpt_path=.../last.ckpt.
+# Two callbacks because Lightning's own save_last (2.6) rewrites last.ckpt only when the monitored
+# checkpoint improves, so there "last" is the best epoch and a resume would restart from it.
+# RunCheckpoint (src/utils/run_checkpoint.py) is ModelCheckpoint that also saves after a fit with no
+# optimiser step (the SVM, fitted in closed form).
 model_checkpoint:
-  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  _target_: src.utils.run_checkpoint.RunCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
-  filename: "epoch_{epoch:03d}"
+  filename: best
   monitor: ${monitor}
   mode: min
-  save_last: true
+  save_top_k: 1
+  save_last: false
+  enable_version_counter: false
+  auto_insert_metric_name: false
+last_checkpoint:
+  _target_: src.utils.run_checkpoint.RunCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: last
+  monitor: null
+  save_top_k: 1
+  save_last: false
+  enable_version_counter: false
   auto_insert_metric_name: false
 rich_progress_bar:
   _target_: lightning.pytorch.callbacks.RichProgressBar

@@ -88,7 +88,7 @@ $PY train.py "${TRAIN[@]}" model.epochs="$epochs" trainer.max_epochs="$epochs" \
   "+trainer.max_time='$(printf '00:%02d:%02d:%02d' $(( cap / 3600 )) $(( cap % 3600 / 60 )) $(( cap % 60 )))'" \
   hydra.run.dir="$run_dir" logger=csv
 log "trained"
-ckpt=$run_dir/checkpoints/last.ckpt
+ckpt=$run_dir/checkpoints/best.ckpt   # the val-selected epoch, as for the CPU default
 [ -f "$ckpt" ] || ckpt=$(ls -t "$run_dir"/checkpoints/*.ckpt | head -1)
 find "$run_dir" -name metrics.csv -exec cp {} "$OUT/metrics.csv" \;
 

@@ -1,10 +1,10 @@
 """Thesis 4.4.2 / Fig. 4-5 for our BEV segmenter: `python evaluate.py benchmark=bev_segmentation`.
 
-The trained DeepLabv3 (``benchmark.checkpoint``, or ``${runs_dir}/bev_deeplab/checkpoints/last.ckpt``,
-trained with ``train.py model=bev_deeplab`` when missing) is exported to ONNX and run as the car
-runs it, through ``src.runtime.bev_segmenter`` on the raw BEV frames, on every frame of the
-held-out map. Cells without sensor data (label 255, or every sensor channel NaN) are excluded,
-as in training. Writes to ``output_dir``:
+The trained DeepLabv3 (``benchmark.checkpoint``, or ``${runs_dir}/bev_deeplab/checkpoints/best.ckpt``,
+the epoch with the lowest val loss, trained with ``train.py model=bev_deeplab`` when missing) is
+exported to ONNX and run as the car runs it, through ``src.runtime.bev_segmenter`` on the raw BEV
+frames, on every frame of the held-out map. Cells without sensor data (label 255, or every sensor
+channel NaN) are excluded, as in training. Writes to ``output_dir``:
 
 - ``bev_segmentation.json``: {"heldout_map", "frames", "valid_cells", "overall_accuracy",
   "per_class" (row-normalised confusion diagonal = per-class recall, as Fig. 4-5), "iou", "miou",
@@ -38,6 +38,7 @@ from src.models.bev_segmentation_module import BevSegmentationModule, scores
 from src.models.onnx_export import export_onnx
 from src.runtime.bev_decision import decide, fit_class_log_bias
 from src.runtime.bev_segmenter import BevSegmenter, no_data
+from src.utils.checkpoints import selected_checkpoint
 from src.utils.torch_threads import torch_threads
 
 console = Console()
@@ -56,7 +57,7 @@ def _checkpoint(cfg: DictConfig) -> Path:
     if b.get("checkpoint"):
         return Path(b.checkpoint)
     run_dir = Path(b.runs_dir) / "bev_deeplab"
-    ckpt = run_dir / "checkpoints" / "last.ckpt"
+    ckpt = selected_checkpoint(run_dir)
     if not ckpt.is_file():
         console.print(f"[yellow]{ckpt} missing: python train.py model=bev_deeplab[/yellow]")
         subprocess.run([sys.executable, "train.py", "model=bev_deeplab", f"data.root={b.data_root}",

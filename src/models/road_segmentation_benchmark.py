@@ -33,6 +33,7 @@ from src.data.lidar.metrics import Counts
 from src.models.onnx_export import export_onnx
 from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
 from src.runtime.road_segmenter import RoadSegmenter
+from src.utils.checkpoints import selected_checkpoint
 from src.utils.torch_threads import torch_threads
 
 console = Console()
@@ -48,7 +49,7 @@ def _checkpoint(cfg: DictConfig, name: str) -> Path:
     if given:
         return Path(given)
     run_dir = Path(cfg.benchmark.runs_dir) / f"road_{name}"
-    ckpt = run_dir / "checkpoints" / "last.ckpt"
+    ckpt = selected_checkpoint(run_dir)
     if not ckpt.is_file():
         console.print(f"[yellow]{ckpt} missing: python train.py model={name}[/yellow]")
         subprocess.run([sys.executable, "train.py", f"model={name}", f"data.root={cfg.benchmark.data_root}",

@@ -339,7 +339,7 @@ def trained(tiny_bev, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("bev_train")
     result = _run("train.py", "model=bev_deeplab", f"data.root={tiny_bev}", *TINY_OVERRIDES,
                   f"paths.log_dir={tmp}/logs", f"hydra.run.dir={tmp}/run")
-    return tmp, tmp / "run" / "checkpoints" / "last.ckpt", result
+    return tmp, tmp / "run" / "checkpoints" / "best.ckpt", result
 
 
 def test_train_py_model_bev_deeplab(trained, tiny_bev):

@@ -18,8 +18,9 @@ def test_train_py_model_svm(tiny_world, tmp_path):
     result = subprocess.run(cmd, check=False, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "val/f1" in result.stdout
-    ckpt = tmp_path / "run" / "checkpoints" / "last.ckpt"
-    assert ckpt.is_file()
+    ckpt = tmp_path / "run" / "checkpoints" / "best.ckpt"
+    # fitted in closed form, with no optimiser step: both checkpoints are still written
+    assert ckpt.is_file() and ckpt.with_name("last.ckpt").is_file()
     model = RoadSVMModule.load_from_checkpoint(str(ckpt), map_location="cpu")
     assert bool(model.fitted) and model.net.weight.abs().sum() > 0
 
