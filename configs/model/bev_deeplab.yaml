@@ -22,6 +22,8 @@ model:
   schedule: cosine            # ours: cosine after a short warm-up (DeepLab: poly)
   warmup_frac: 0.05
   epochs: 10                  # ours: CPU-sized budget (the default trainer caps max_epochs at 10)
+                              # the benchmarks score checkpoints/best.ckpt, the lowest val loss: epoch 4-5 of
+                              # 0-9 here; the final epoch trades intersection for lane lines (experiments/README)
   class_weights: auto         # ours: frequency^-power weights (lane lines are ~1 % of the cells)
   class_weight_power: 0.5     # ours: held-out overall 0.922, road 0.84, lane line 0.63 (0.75: 0.906, 0.72, 0.75)
   dice_weight: 1.0           # ours: + dice_weight x soft Dice (mean over dice_classes); held-out Starnberg,
