@@ -14,7 +14,7 @@ class RunCheckpoint(ModelCheckpoint):
 
     def on_train_end(self, trainer, pl_module) -> None:
         super().on_train_end(trainer, pl_module)
-        if not self.best_model_path and not trainer.fast_dev_run and trainer.is_global_zero:
+        if not self.best_model_path and not trainer.fast_dev_run:
             path = self.format_checkpoint_name(self._monitor_candidates(trainer))
-            trainer.save_checkpoint(path)
+            trainer.save_checkpoint(path)  # on every rank, as ModelCheckpoint does: rank 0 writes, the rest sync
             self.best_model_path = path
