@@ -35,3 +35,9 @@ osm_maps:                  # src.sim.bev.osm_hd_maps.synthesise
     lane_width_m: [2.75, 4.5]
     wide_classes: [primary, secondary, tertiary]   # their 1+1 / 1-lane ways become 2+2 / 2 lanes
     wide_prob: 1.0
+    clear_ports: false     # true: raise each port clear of the other arms (src.sim.bev.osm_hd_maps.clear_ports):
+                           # junctions as big as the CommonRoad maps'. Held-out Starnberg, default model, seeds
+                           # 42 / 1 / 2 (overall / road / intersection / lane line, mIoU): 0.961 / 0.877 / 0.934 /
+                           # 0.747, 0.810; 0.959 / 0.851 / 0.943 / 0.761, 0.799; 0.948 / 0.788 / 0.967 / 0.687,
+                           # 0.768 (mean 0.956 / 0.839 / 0.948 / 0.732, 0.792 against the default's 0.963 / 0.893 /
+                           # 0.922 / 0.810, 0.821): intersection up, road and lane lines down, so off

@@ -280,7 +280,7 @@ class HDMapModel:
             self.intersections.setdefault(p.node, []).append(p.index)
         for node, idx in self.intersections.items():
             # counter-clockwise from the node's first port: the same order in any frame
-            ang = [(self._port_bearing(self.ports[i]) - self._port_bearing(self.ports[idx[0]])) % (2 * np.pi)
+            ang = [(self.port_bearing(self.ports[i]) - self.port_bearing(self.ports[idx[0]])) % (2 * np.pi)
                    for i in idx]
             self.intersections[node] = [i for _, i in sorted(zip(ang, idx))]
 
@@ -291,7 +291,7 @@ class HDMapModel:
                 if len(order) < 3:
                     continue
                 for i, j in zip(order, order[1:] + order[:1]):
-                    gap = float((self._port_bearing(self.ports[j]) - self._port_bearing(self.ports[i])) % (2 * np.pi))
+                    gap = float((self.port_bearing(self.ports[j]) - self.port_bearing(self.ports[i])) % (2 * np.pi))
                     k = add(CORNER, feat=gap)
                     self.corners.append(Corner(len(self.corners), node, i, j, k, gap))
 
@@ -340,7 +340,8 @@ class HDMapModel:
             break
         return _rot90(t)
 
-    def _port_bearing(self, port: Port) -> float:
+    def port_bearing(self, port: Port) -> float:
+        """Outward SD bearing (rad) of ``port``: from its node to the point PORT_DIRECTION_M along its edge."""
         fr = self.frames[port.edge]
         s = min(PORT_DIRECTION_M, 0.5 * fr.length)
         q = fr.point(s if port.end == 0 else fr.length - s)

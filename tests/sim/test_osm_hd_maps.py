@@ -9,12 +9,14 @@ import pytest
 from src.data.maps.errors import MapFormatError
 from src.data.maps.hd_loader import load_hd_map
 from src.data.maps.osm_reader import read_osm
+from src.data.maps.sd_map import SDEdge, SDMap, SDNode
 from src.estimators.hdmap_model import TYPES
 from src.estimators.hdmap_prior import OPTIONAL_TYPES, MapLitePrior
 from src.sim.bev.osm_hd_maps import (
     SynthParams,
     _params,
     choose_windows,
+    clear_ports,
     crop_sd_map,
     sample_theta,
     synthesise,
@@ -164,3 +166,36 @@ def test_extra_train_map_may_not_clash_with_a_world_map(tmp_path):
     with pytest.raises(ValueError, match="extra train map 'a' clashes"):
         generate(str(tmp_path), maps={"a": "a.osm"}, split={"train": ["a"]}, extra_train={"a": "b.osm"},
                  progress=False)
+
+
+def _t_junction() -> SDMap:
+    """A 2+2 through road (x axis) with a 1+1 side road leaving its node at (0, 0) along +y."""
+    nodes = {0: SDNode(0, np.zeros(2), "intersection"), 1: SDNode(1, np.array([-80.0, 0.0]), "terminal"),
+             2: SDNode(2, np.array([80.0, 0.0]), "terminal"), 3: SDNode(3, np.array([0.0, 80.0]), "terminal")}
+    line = lambda a, b: np.linspace(nodes[a].xy, nodes[b].xy, 9)
+    return SDMap(nodes, [SDEdge(0, 0, 1, line(0, 1), lanes_forward=2, lanes_backward=2),
+                         SDEdge(1, 0, 2, line(0, 2), lanes_forward=2, lanes_backward=2),
+                         SDEdge(2, 0, 3, line(0, 3), lanes_forward=1, lanes_backward=1)], source="T junction")
+
+
+def test_cleared_ports_leave_the_crossing_carriageway_known_answer():
+    model, _ = _prior().model_for(_t_junction())
+    theta = model.mean.copy()
+    port_of = {p.edge: p for p in model.ports}
+    d = lambda t, e: t[port_of[e].params[0]]
+    half = lambda e, side: theta[port_of[e].params[2 if side == "right" else 3]]
+    # the prior's port distance (3 + 0.3 x crossing lanes) lies inside the 2+2 road (port lines 7 m each side)
+    assert d(theta, 2) == pytest.approx(3.0 + 0.3 * 4) and d(theta, 2) < half(0, "left")
+    cleared = clear_ports(model, theta)
+    # the side road's port clears the through road's half-strips (widths = their port lines), to 0.25 m
+    need = max(half(0, "left"), half(0, "right"), half(1, "left"), half(1, "right"))
+    assert need < d(cleared, 2) <= need + 0.25 + 1e-9
+    # the through road's ports clear the side road's strip (its port line: 4 m each side), the side
+    # road's far end is no constraint
+    side = max(half(2, "left"), half(2, "right"))
+    for e in (0, 1):
+        assert side < d(cleared, e) <= max(side + 0.25, d(theta, e)) + 1e-9
+    # everything else untouched, and a cleared theta is a fixed point
+    others = np.setdiff1d(np.arange(model.n_params), [p.params[0] for p in model.ports])
+    np.testing.assert_array_equal(cleared[others], theta[others])
+    np.testing.assert_array_equal(clear_ports(model, cleared), cleared)

@@ -24,7 +24,9 @@ of its two training maps only one has intersections. This module turns real SD r
    the rest is per boundary. Lane widths (neighbouring boundary offsets) are then clipped to
    ``lane_width_m`` around the knot's mean offset; port parameters are drawn independently and
    clipped (``port_d`` to [port_d_min_m, the prior's PORT_MAX_FRAC of the edge], ``port_a`` to
-   +-port_a_max_rad, ``port_r`` / ``port_l`` to [0.5, 1.5] x their mean);
+   +-port_a_max_rad, ``port_r`` / ``port_l`` to [0.5, 1.5] x their mean); optionally
+   (``clear_ports``, off by default) each port distance is then raised until the port lies clear of
+   the other arms (bigger junctions, closer to the CommonRoad maps' convention);
 4. export: src.runtime.hdmap_lanelet2.export_lanelet2 writes ``<root>/<name>.osm``, which
    src.data.maps.hd_loader reads like any other HD map (lanes, borders, intersections), and a
    ``manifest.json`` lists every map (source, window, seed, counts, export warnings). Two kinds
@@ -79,6 +81,8 @@ class SynthParams:
     lane_width_m: tuple = (2.75, 4.5)     # ours: clip range of every sampled lane width
     port_d_min_m: float = 0.5             # ours
     port_a_max_rad: float = 0.35          # ours: ~20 deg
+    clear_ports: bool = False             # ours: raise port distances clear of the other arms (clear_ports; off:
+                                          # held-out intersection up, road and lane lines down, experiments/README)
     wide_classes: tuple = ()              # ours: highway classes whose 1+1 / 1 lane ways may be widened ...
     wide_prob: float = 0.0                # ... to 2+2 / 2 lanes with this probability per OSM way (module doc)
 
@@ -219,6 +223,52 @@ def sample_theta(model: HDMapModel, p: SynthParams, seed: int) -> np.ndarray:
         for i, v in ((i_r, t[2]), (i_l, t[3])):
             m = abs(model.mean[i])
             theta[i] = np.clip(v, 0.5 * m, 1.5 * m)
+    return clear_ports(model, theta) if p.clear_ports else theta
+
+
+def _inside_arm(points: np.ndarray, u: np.ndarray, right: float, left: float) -> bool:
+    """Whether any of ``points`` (node-relative) lies on the arm leaving the node along unit ``u``
+    with carriageway ``right`` / ``left`` of its SD line: the closed half-strip s >= 0, -right <= t <= left."""
+    s = points @ u
+    t = points @ np.array([-u[1], u[0]])
+    return bool(np.any((s >= 0) & (t >= -right) & (t <= left)))
+
+
+def _bearing_vector(model: HDMapModel, port) -> np.ndarray:
+    b = model.port_bearing(port)
+    return np.array([np.cos(b), np.sin(b)])
+
+
+def clear_ports(model: HDMapModel, theta: np.ndarray, step_m: float = 0.25) -> np.ndarray:
+    """``theta`` with every port distance raised, in ``step_m`` steps up to the edge's cap, until the
+    port line (centre and both ends) lies outside every other arm, taken as the half-strip from the
+    node as wide as that arm's own port line (port_r / port_l: the road's mouth with its kerb flare).
+
+    Why (ours, off by default): the prior's port distance is a linear fit in the crossing lane count
+    on Karlsruhe, whose junctions join 1+1 roads (degree 3: 2.9 m + 0.29 m per crossing lane), so the
+    widened 2+2 OSM roads get ports inside the crossing road and junctions a few metres across: their
+    BEV junction cells lie a median 1.6-2.7 m from the nearest road cell, against 5.1 m on held-out
+    Starnberg and 12.2 m on val Anglet. On the maps' own GT-fitted ports (exact SD maps) the rule
+    raises 8 of Starnberg's 22, none of Anglet's 4 and 56 of Karlsruhe's 95 (median 3.4 m): it is the
+    CommonRoad maps' convention more than Karlsruhe's. Arms are straight from the node along their
+    SD bearing; a port's own angle port_a is left out.
+    """
+    theta = np.asarray(theta, float).copy()
+    for node, order in model.intersections.items():
+        ports = [model.ports[i] for i in order]
+        arms = [(_bearing_vector(model, port), theta[port.params[2]], theta[port.params[3]]) for port in ports]
+        for k, port in enumerate(ports):
+            i_d = port.params[0]
+            u, right, left = arms[k]
+            n_left = np.array([-u[1], u[0]])
+            cap = max(PORT_MAX_FRAC * model.frames[port.edge].length, theta[i_d])
+            d = theta[i_d]
+            while d < cap:
+                line = d * u + np.array([[0.0, 0.0], [-right, -right], [left, left]]) * n_left
+                if not any(_inside_arm(line, *arms[j]) for j in range(len(ports)) if j != k):
+                    break
+                d = min(d + step_m, cap)
+            theta[i_d] = d
     return theta
 
 
