@@ -12,7 +12,10 @@ channel NaN) are excluded, as in training. Writes to ``output_dir``:
   "runtime_ms_median", "thesis" (the 4.4.2 numbers for reference), "decision": "argmax" (the rule
   the pipeline runs) and, with ``benchmark.calibrate`` (default), "calibrated": the same scores
   under per-class log-prior shifts fitted on the val map for balanced accuracy
-  (``src.runtime.bev_decision``) with the shifts and the val fit};
+  (``src.runtime.bev_decision``) with the shifts and the val fit, and "intersection_by_depth": the
+  intersection cells binned by their distance to the nearest road / lane-line cell, with each rule's
+  recall per bin and the share of its misses within 2 and 3 m of the junction mouth (a junction's
+  extent along its arms is a convention of each map's annotation; a miss deep inside is not)};
 - ``bev_segmentation_confusion.png``: the confusion matrix drawn like Fig. 4-5 (and
   ``_confusion_calibrated.png`` for the calibrated rule);
 - ``bev_segmentation_frame.png``: one frame's channels (intensity, height, RGB, SDT), label,
@@ -25,7 +28,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -72,10 +75,63 @@ def _heldout(dataset):
     return maps[0]
 
 
-def evaluate_map(segmenter: BevSegmenter, bev_map, limit: int | None = None, biases: dict | None = None):
+DEPTH_EDGES_M = (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, float("inf"))   # ours: rim bins, then the junction interior
+INTERSECTION, ROAD_CLASSES = CLASSES.index("intersection"), (CLASSES.index("road"), CLASSES.index("lane_line"))
+
+
+def intersection_depth_m(labels: np.ndarray, resolution_m: float) -> np.ndarray:
+    """(H, W) distance (m) of every cell to the nearest road or lane-line labelled cell: for
+    intersection cells, how deep inside the junction they lie from its mouth (where its extent is
+    a convention of the map's annotation); inf where the frame has no road cell."""
+    import cv2
+
+    road = np.isin(labels, ROAD_CLASSES)
+    if not road.any():
+        return np.full(labels.shape, np.inf)
+    return cv2.distanceTransform((~road).astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64) * resolution_m
+
+
+@dataclass
+class DepthRecall:
+    """Intersection cells by depth bin (``DEPTH_EDGES_M``): how many, and how many each rule labels
+    intersection and road. Tells junctions missed whole from junction rims labelled road."""
+
+    resolution_m: float
+    cells: np.ndarray = field(default_factory=lambda: np.zeros(len(DEPTH_EDGES_M) - 1, np.int64))
+    hits: dict = field(default_factory=dict)       # rule -> (bins,) cells labelled intersection
+    to_road: dict = field(default_factory=dict)    # rule -> (bins,) cells labelled road
+
+    def add(self, labels: np.ndarray, keep: np.ndarray, preds: dict) -> None:
+        sel = keep & (labels == INTERSECTION)
+        if not sel.any():
+            return
+        nb = len(DEPTH_EDGES_M) - 1
+        b = np.clip(np.digitize(intersection_depth_m(labels, self.resolution_m)[sel], DEPTH_EDGES_M) - 1, 0, nb - 1)
+        self.cells += np.bincount(b, minlength=nb)
+        for rule, pred in preds.items():
+            p = pred[sel]
+            self.hits[rule] = self.hits.get(rule, 0) + np.bincount(b, weights=p == INTERSECTION, minlength=nb)
+            self.to_road[rule] = self.to_road.get(rule, 0) + np.bincount(b, weights=p == CLASSES.index("road"),
+                                                                         minlength=nb)
+
+    def report(self) -> dict:
+        cells = np.maximum(self.cells, 1)
+        out = {"edges_m": [e if np.isfinite(e) else None for e in DEPTH_EDGES_M], "cells": self.cells.tolist()}
+        for rule, hits in self.hits.items():
+            misses = self.cells - hits
+            out[rule] = {"recall": np.round(hits / cells, 4).tolist(),
+                         "to_road": np.round(self.to_road[rule] / cells, 4).tolist(),
+                         "misses_within_2m": round(float(misses[:2].sum() / max(misses.sum(), 1)), 4),
+                         "misses_within_3m": round(float(misses[:3].sum() / max(misses.sum(), 1)), 4)}
+        return out
+
+
+def evaluate_map(segmenter: BevSegmenter, bev_map, limit: int | None = None, biases: dict | None = None,
+                 depth: DepthRecall | None = None):
     """Pooled confusion counts (rows = true) over a map's frames of the segmenter's own labels,
     per-frame runtimes, frames, frames skipped, and {name: counts} of the decision rules ``biases``
-    ({name: class log-bias}) applied to the same probabilities."""
+    ({name: class log-bias}) applied to the same probabilities; ``depth`` (if given) collects the
+    intersection cells by depth for the arg-max ("argmax") and every rule in ``biases``."""
     n = len(bev_map) if limit is None else min(limit, len(bev_map))
     k = len(CLASSES)
     counts = np.zeros((k, k), np.int64)
@@ -90,9 +146,12 @@ def evaluate_map(segmenter: BevSegmenter, bev_map, limit: int | None = None, bia
         y = np.asarray(bev_map.labels[i]).astype(np.int64)
         keep = (y != IGNORE_INDEX) & ~no_data(bev)
         counts += np.bincount(y[keep] * k + out.labels[keep], minlength=k * k).reshape(k, k)
+        preds = {"argmax": out.labels}
         for name, bias in (biases or {}).items():
-            pred = decide(out.probabilities, bias)
-            extra[name] += np.bincount(y[keep] * k + pred[keep], minlength=k * k).reshape(k, k)
+            preds[name] = decide(out.probabilities, bias)
+            extra[name] += np.bincount(y[keep] * k + preds[name][keep], minlength=k * k).reshape(k, k)
+        if depth is not None:
+            depth.add(y, keep, preds)
         times.append(out.runtime_s)
     return counts, times, n, skipped, extra
 
@@ -238,7 +297,8 @@ def _run(cfg: DictConfig) -> dict:
         fit = fit_class_log_bias(*labelled_probabilities(segmenter, val[0], b.get("limit_frames")))
         calibration = {"fitted_on": val[0].name, **asdict(fit)}
     biases = {"calibrated": calibration["class_log_bias"]} if calibration else {}
-    counts, times, n, skipped, extra = evaluate_map(segmenter, held, b.get("limit_frames"), biases)
+    depth = DepthRecall(dataset.resolution_m)
+    counts, times, n, skipped, extra = evaluate_map(segmenter, held, b.get("limit_frames"), biases, depth)
     if counts.sum() == 0:
         raise ValueError(f"{held.name}: no labelled cells with data in {n} frames; nothing to score")
     main = _scored(counts)
@@ -250,6 +310,7 @@ def _run(cfg: DictConfig) -> dict:
               "checkpoint": str(ckpt), "backbone": module.onnx_metadata()["backbone"], "thesis": THESIS}
     if calibration:
         result["calibrated"] = {**calibration, **_scored(extra["calibrated"])}
+    result["intersection_by_depth"] = depth.report()
     (out_dir / "bev_segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
 
     confusion_figure(out_dir / "bev_segmentation_confusion.png", conf,
@@ -282,5 +343,10 @@ def _run(cfg: DictConfig) -> dict:
                   f"mIoU {result['miou']:.3f}",
                   *((f"{cal['overall_accuracy']:.3f}", f"mIoU {cal['miou']:.3f}") if cal else ()))
     console.print(table)
+    by_depth = result["intersection_by_depth"]
+    if by_depth["cells"] and sum(by_depth["cells"]):
+        a = by_depth["argmax"]
+        console.print(f"intersection recall by depth inside the junction (m, bins {by_depth['edges_m'][1:-1]}): "
+                      f"{a['recall']}; arg-max misses within 2 m of its mouth: {a['misses_within_2m']:.2f}")
     console.print(f"written {out_dir / 'bev_segmentation.json'}, _confusion.png, _frame.png")
     return result

@@ -395,6 +395,35 @@ def test_benchmark_on_the_heldout_map(trained, tiny_bev, tmp_path):
     assert np.array(cal["counts"]).sum() == saved["valid_cells"]
     if not any(cal["class_log_bias"]):
         assert cal["counts"] == saved["counts"]
+    # intersection cells by depth: every held-out intersection cell with data, in one bin
+    depth = saved["intersection_by_depth"]
+    assert len(depth["cells"]) == len(depth["edges_m"]) - 1
+    assert sum(depth["cells"]) == counts[2].sum()
+    if sum(depth["cells"]):
+        assert {"argmax", "calibrated"} <= set(depth) and len(depth["argmax"]["recall"]) == len(depth["cells"])
     for fig in ("bev_segmentation_confusion.png", "bev_segmentation_confusion_calibrated.png",
                 "bev_segmentation_frame.png"):
         assert (tmp_path / "results" / fig).stat().st_size > 10_000
+
+
+def test_intersection_recall_by_depth_known_answer():
+    from src.models.bev_segmentation_benchmark import DepthRecall, intersection_depth_m
+
+    # a road strip (rows 0-9) feeding a junction (rows 10-39), 0.2 m cells: junction cell r lies
+    # (r - 9) cells = 0.2 (r - 9) m from the nearest road cell
+    y = np.zeros((40, 20), np.int64)
+    y[:10] = 1
+    y[10:] = 2
+    depth = intersection_depth_m(y, 0.2)
+    np.testing.assert_allclose(depth[10:, 5], 0.2 * np.arange(1, 31), atol=1e-3)
+    assert np.isinf(intersection_depth_m(np.full((4, 4), 2), 0.2)).all()    # no road: no mouth
+    pred = y.copy()
+    pred[10:15] = 1                  # the first metre of the junction labelled road (its rim)
+    rec = DepthRecall(0.2)
+    rec.add(y, np.ones_like(y, bool), {"argmax": pred})
+    out = rec.report()
+    assert out["cells"][:3] == [80, 100, 100] and sum(out["cells"]) == 600
+    a = out["argmax"]
+    assert a["recall"][0] == 0.0 and a["to_road"][0] == 1.0       # 0.2-0.8 m: all labelled road
+    assert a["recall"][1] == pytest.approx(0.8) and a["to_road"][1] == pytest.approx(0.2)  # the 1.0 m row
+    assert a["recall"][2:4] == [1.0, 1.0] and a["misses_within_2m"] == 1.0
