@@ -31,6 +31,7 @@ import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 from omegaconf import DictConfig
 from rich.console import Console
@@ -76,15 +77,14 @@ def _heldout(dataset):
 
 
 DEPTH_EDGES_M = (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, 12.0, float("inf"))   # ours: rim bins, then the junction interior
-INTERSECTION, ROAD_CLASSES = CLASSES.index("intersection"), (CLASSES.index("road"), CLASSES.index("lane_line"))
+ROAD, INTERSECTION, LANE_LINE = (CLASSES.index(c) for c in ("road", "intersection", "lane_line"))
+ROAD_CLASSES = (ROAD, LANE_LINE)   # the cells a junction's mouth opens onto
 
 
 def intersection_depth_m(labels: np.ndarray, resolution_m: float) -> np.ndarray:
     """(H, W) distance (m) of every cell to the nearest road or lane-line labelled cell: for
     intersection cells, how deep inside the junction they lie from its mouth (where its extent is
     a convention of the map's annotation); inf where the frame has no road cell."""
-    import cv2
-
     road = np.isin(labels, ROAD_CLASSES)
     if not road.any():
         return np.full(labels.shape, np.inf)
@@ -111,8 +111,7 @@ class DepthRecall:
         for rule, pred in preds.items():
             p = pred[sel]
             self.hits[rule] = self.hits.get(rule, 0) + np.bincount(b, weights=p == INTERSECTION, minlength=nb)
-            self.to_road[rule] = self.to_road.get(rule, 0) + np.bincount(b, weights=p == CLASSES.index("road"),
-                                                                         minlength=nb)
+            self.to_road[rule] = self.to_road.get(rule, 0) + np.bincount(b, weights=p == ROAD, minlength=nb)
 
     def report(self) -> dict:
         cells = np.maximum(self.cells, 1)
