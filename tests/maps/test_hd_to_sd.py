@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from src.data.maps.hd_structure import assemble_hd_map
-from src.data.maps.hd_to_sd import DisplacementField, derive_sd_map
+from src.data.maps.hd_to_sd import DisplacementField, derive_sd_map, sd_error_field
 from src.data.maps.sd_map import SDMap
 
 NAMES = ["lanelet2_karlsruhe_mapping_example", "FRA_Anglet-1_1_T-1", "DEU_A9-3_1_T-1", "DEU_Starnberg-1_1_T-1"]
@@ -97,6 +97,22 @@ def test_perturbation_bounded_smooth_topology_kept(hd_maps, name):
     np.testing.assert_array_equal(derive_sd_map(hd, seed=3).edges[0].polyline,
                                   derive_sd_map(hd, seed=3).edges[0].polyline)
     assert not np.allclose(derive_sd_map(hd, seed=4).edges[0].polyline, derive_sd_map(hd, seed=3).edges[0].polyline)
+
+
+@pytest.mark.parametrize("name", ["FRA_Anglet-1_1_T-1", "DEU_Starnberg-1_1_T-1"])
+def test_sd_error_field_is_the_displacement_derive_sd_map_applies(hd_maps, name):
+    """Exact centreline vertices moved by ``sd_error_field`` are the derived SD map's vertices, and its
+    peak over them is perturb_m (the experiments read the SD error itself from it)."""
+    hd = hd_maps[name]
+    exact = derive_sd_map(hd, perturb_m=0.0, seed=7)
+    noisy = derive_sd_map(hd, perturb_m=8.0, seed=7)
+    field = sd_error_field(hd, perturb_m=8.0, seed=7)
+    pts = np.concatenate([e.polyline for e in exact.edges])
+    np.testing.assert_allclose(pts + field(pts), np.concatenate([e.polyline for e in noisy.edges]), atol=1e-9)
+    assert np.linalg.norm(field(pts), axis=1).max() == pytest.approx(8.0, abs=1e-6)
+    assert np.all(sd_error_field(hd, perturb_m=0.0, seed=7)(pts) == 0.0)
+    with pytest.raises(ValueError, match="perturb_m"):
+        sd_error_field(hd, perturb_m=-1.0)
 
 
 def test_displacement_field_correlation_length():

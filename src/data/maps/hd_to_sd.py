@@ -13,7 +13,8 @@ maps (SPEC 4) the SD prior is made here:
 
 The field is a Gaussian random field with squared-exponential correlation of length
 ``correlation_length_m``, drawn with random Fourier features, and scaled so that the largest
-displacement over the map equals ``perturb_m`` (0 gives the exact centrelines).
+displacement over the map equals ``perturb_m`` (0 gives the exact centrelines). ``sd_error_field``
+returns that field itself, for experiments that need the SD error (experiments/hdmap_prior_bound.py).
 """
 
 from __future__ import annotations
@@ -62,11 +63,9 @@ def _clean(p: np.ndarray) -> np.ndarray:
     return p[keep]
 
 
-def derive_sd_map(hd: HDMap, perturb_m: float = PERTURB_M, correlation_length_m: float = CORRELATION_LENGTH_M,
-                  seed: int = 0) -> SDMap:
-    """The SD map of ``hd``: one node per intersection, edges along road centrelines, perturbed."""
-    if perturb_m < 0:
-        raise ValueError(f"perturb_m: {perturb_m}; expected >= 0 metres")
+def _centreline_graph(hd: HDMap) -> tuple[np.ndarray, list[tuple]]:
+    """The exact SD geometry of ``hd``: node positions and (u, v, polyline, lanes_fwd, lanes_bwd,
+    subtypes, road id) per edge, before any displacement."""
     nodes_xy: list[np.ndarray] = []
     x_node = {}
     for x in hd.intersections.values():
@@ -117,8 +116,13 @@ def derive_sd_map(hd: HDMap, perturb_m: float = PERTURB_M, correlation_length_m:
             if fwd == 0:   # one-way against the road: store it in its driving direction
                 u, v, poly, fwd, bwd = v, u, poly[::-1], bwd, 0
             raw_edges.append((u, v, poly, fwd, bwd, sub, road.id))
+    return np.array(nodes_xy), raw_edges
 
-    pts = np.array(nodes_xy)
+
+def _scaled_field(pts: np.ndarray, raw_edges: list[tuple], perturb_m: float, correlation_length_m: float,
+                  seed: int) -> DisplacementField:
+    if perturb_m < 0:
+        raise ValueError(f"perturb_m: {perturb_m}; expected >= 0 metres")
     field = DisplacementField(correlation_length_m, np.random.default_rng(seed))
     if perturb_m > 0:
         probe = np.concatenate([pts] + [e[2] for e in raw_edges])
@@ -126,6 +130,22 @@ def derive_sd_map(hd: HDMap, perturb_m: float = PERTURB_M, correlation_length_m:
         field.gain = perturb_m / peak if peak > 0 else 0.0
     else:
         field.gain = 0.0
+    return field
+
+
+def sd_error_field(hd: HDMap, perturb_m: float = PERTURB_M, correlation_length_m: float = CORRELATION_LENGTH_M,
+                   seed: int = 0) -> DisplacementField:
+    """The displacement field d(p) that ``derive_sd_map`` with the same arguments applies: the SD
+    map's vertices are the exact centrelines' p + d(p) (for experiments that need the SD error itself)."""
+    pts, raw_edges = _centreline_graph(hd)
+    return _scaled_field(pts, raw_edges, perturb_m, correlation_length_m, seed)
+
+
+def derive_sd_map(hd: HDMap, perturb_m: float = PERTURB_M, correlation_length_m: float = CORRELATION_LENGTH_M,
+                  seed: int = 0) -> SDMap:
+    """The SD map of ``hd``: one node per intersection, edges along road centrelines, perturbed."""
+    pts, raw_edges = _centreline_graph(hd)
+    field = _scaled_field(pts, raw_edges, perturb_m, correlation_length_m, seed)
     move = lambda p: p + field(p)
 
     deg = np.zeros(len(pts), int)
