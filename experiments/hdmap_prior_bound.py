@@ -14,7 +14,7 @@ hdmap_prior_vs_sd_error.py; k = 0 is the world's):
 - ``truth_moved``: the ground-truth road region moved with the SD map's own displacement field,
   i.e. the true HD map expressed exactly relative to the SD map (every parameter of every knot,
   port and corner right): the bound of a perfect SD-relative prior. A cell p of it is road when
-  the truth is road at q with q + d(q) = p (solved by fixed-point iteration; |grad d| << 1).
+  the truth is road at q with q + d(q) = p (src.estimators.hdmap_metrics.moved_ground_truth).
 
 `python experiments/hdmap_prior_bound.py [--perturb 0 2 4 6 8 10] [--draws 8] [--scales ...]`
 -> experiments/results/hdmap_prior_bound.{json,png}. Needs `world=bev_osm` and the MapLite prior.
@@ -42,25 +42,13 @@ from omegaconf import OmegaConf  # noqa: E402
 from src.data.bev.sequences import read_sequences  # noqa: E402
 from src.data.maps.hd_raster import LabelRasterizer  # noqa: E402
 from src.data.maps.hd_to_sd import derive_sd_map, sd_error_field  # noqa: E402
-from src.estimators.hdmap_metrics import EvalGrid, SequenceScorer, ground_truth_mask, road_iou, trace_accuracy  # noqa: E402
+from src.estimators.hdmap_metrics import SequenceScorer, moved_ground_truth  # noqa: E402
 from src.estimators.hdmap_model import LB, PORT_L, PORT_R, RB  # noqa: E402
 from src.estimators.hdmap_prior import MapLitePrior  # noqa: E402
 from src.estimators.hdmap_render import render  # noqa: E402
 
 DRAW_SEED_STEP = 1000            # as hdmap_prior_vs_sd_error.py: draw k uses the world seed + 1000 k
 LATERAL_TYPES = (RB, LB, PORT_R, PORT_L)
-FIXED_POINT_ITERATIONS = 8       # q = p - d(q) contracts by |grad d| ~ perturb / correlation length per step
-
-
-def moved_truth(scorer: SequenceScorer, truth_grid: EvalGrid, truth: np.ndarray, field) -> np.ndarray:
-    """(H, W) bool on the scorer's grid: the ground truth moved by ``field`` (cell p is road when the
-    truth is road at q, q + d(q) = p). ``truth`` is rasterised on ``truth_grid``, which must cover
-    every q (the scorer's grid grown by the field's peak)."""
-    p = scorer.grid.cells().reshape(-1, 2)
-    q = p.copy()
-    for _ in range(FIXED_POINT_ITERATIONS):
-        q = p - field(q)
-    return truth_grid.lookup(truth, q).reshape(scorer.grid.shape)
 
 
 def widened(model, scale: float):
@@ -83,7 +71,6 @@ def one_setting(perturb: float, draws: int, scales, contexts, seqs, prior, score
     n = len(seqs)
     widths = {m: np.zeros((draws, n, len(scales))) for m in ("iou", "trace_accuracy")}
     moved = {m: np.zeros((draws, n)) for m in ("iou", "trace_accuracy")}
-    margin = perturb + 1.0
     for k in range(draws):
         for name, ctx in contexts.items():
             seed = ctx.seed + DRAW_SEED_STEP * k
@@ -97,12 +84,9 @@ def one_setting(perturb: float, draws: int, scales, contexts, seqs, prior, score
                     r = sc.score(render(widened(model, s)).road_region())
                     for m in widths:
                         widths[m][k, i, j] = r[m]
-                big = EvalGrid(sc.grid.centre, (sc.grid.shape[0] + 2 * int(np.ceil(margin / sc.grid.resolution)),
-                                                sc.grid.shape[1] + 2 * int(np.ceil(margin / sc.grid.resolution))),
-                               sc.grid.resolution)
-                est = moved_truth(sc, big, ground_truth_mask(labellers[name], big), field)
-                moved["iou"][k, i] = road_iou(est, sc.truth, sc.swath)
-                moved["trace_accuracy"][k, i] = trace_accuracy(est, sc.grid, sc.path)
+                r = sc.score_mask(moved_ground_truth(labellers[name], sc.grid, field))
+                for m in moved:
+                    moved[m][k, i] = r[m]
     one = list(scales).index(1.0)
     best = int(np.argmax(widths["iou"].mean(axis=(0, 1))))
     pick = np.argmax(widths["iou"], axis=2)       # per sequence and draw, from the ground truth

@@ -12,6 +12,9 @@ rasteriser (``hd_raster.fill_polygons``: a cell belongs to a region when its cen
 the estimate and the ground truth are drawn identically. The path is resampled every
 ``PATH_STEP_M`` and each sample takes its cell's value; the swath holds the cells whose centre lies
 within ``half_width`` of the path (nearest distance to the densely resampled polyline).
+
+``moved_ground_truth`` draws the ground truth moved by the SD map's error field: a prior placed on
+the SD map with every parameter right (ours, for reading the prior row of Table 4.2).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from src.data.maps.hd_map import HDMap
 from src.data.maps.hd_raster import BACKGROUND, LabelRasterizer, fill_polygons, grid_coordinates, world_to_pixel
 from src.data.maps.sd_map import resample_polyline
 
+FIXED_POINT_ITERATIONS = 8 # ours: q = p - d(q) contracts by |grad d| (~ SD error / 50 m) per step
 PATH_STEP_M = 0.1          # ours: path samples for the trace and the swath (well below a 0.2 m cell)
 
 
@@ -125,5 +129,24 @@ class SequenceScorer:
 
     def score(self, rings) -> dict[str, float]:
         """{"trace_accuracy", "iou"} of the road region given as map-frame polygons."""
-        est = self.mask(rings)
+        return self.score_mask(self.mask(rings))
+
+    def score_mask(self, est: np.ndarray) -> dict[str, float]:
+        """{"trace_accuracy", "iou"} of a road mask on this scorer's grid."""
         return {"trace_accuracy": trace_accuracy(est, self.grid, self.path), "iou": road_iou(est, self.truth, self.swath)}
+
+
+def moved_ground_truth(hd: HDMap | LabelRasterizer, grid: EvalGrid, field) -> np.ndarray:
+    """(H, W) bool on ``grid``: the ground truth's drivable cells moved by the displacement ``field``
+    ((N, 2) -> (N, 2) metres, smooth, |grad| < 1): cell p is road when the truth is road at q with
+    q + d(q) = p. With the SD map's own error field this is the true HD map expressed exactly
+    relative to the SD map: what an SD-relative prior with every parameter right draws
+    (experiments/hdmap_prior_bound.py)."""
+    p = grid.cells().reshape(-1, 2)
+    q = p.copy()
+    for _ in range(FIXED_POINT_ITERATIONS):
+        q = p - field(q)
+    reach = float(np.max(np.abs(p - q))) if len(p) else 0.0
+    pad = int(np.ceil(reach / grid.resolution)) + 2          # the truth is drawn wherever some q falls
+    wide = EvalGrid(grid.centre, (grid.shape[0] + 2 * pad, grid.shape[1] + 2 * pad), grid.resolution)
+    return wide.lookup(ground_truth_mask(hd, wide), q).reshape(grid.shape)

@@ -21,6 +21,14 @@ std]}} plus "sequences" (per-sequence rows), "maps" (per-map means), "settings",
 road distance transform, posterior over the ground truth). The prior file is fitted by
 ``train.py model=maplite_prior`` when missing.
 
+The bound of the prior row (ours): ``truth_on_sd`` in ``hdmap.json`` (same shape as a row, per
+sequence under "bound") scores the ground truth moved by the SD map's own error field
+(src.data.maps.hd_to_sd.sd_error_field, src.estimators.hdmap_metrics.moved_ground_truth): the
+true HD map expressed exactly relative to the SD map: what a prior with every parameter right
+draws (a prior can only trade on it by hedging its widths, and by little:
+experiments/hdmap_prior_bound.py). It is not a Table 4.2 row; it says how much of the prior row's
+gap to 1 is the SD map's error rather than the prior.
+
 Intersection corners (ours, beyond the thesis's straight port-to-port lines, 4.4.3): every model
 (prior and posteriors) is rendered with the corner shape ``corner_round`` (src.estimators.hdmap_render;
 0 = the thesis's chords), the prior file's value unless ``benchmark.corner_round`` overrides it.
@@ -45,7 +53,7 @@ from src.data.bev.frames import CLASSES, IGNORE_INDEX
 from src.data.bev.sequences import MapContext, Sequence, read_sequences
 from src.data.maps.hd_raster import LabelRasterizer
 from src.data.maps.sd_map import SDMap
-from src.estimators.hdmap_metrics import SequenceScorer
+from src.estimators.hdmap_metrics import SequenceScorer, moved_ground_truth
 from src.estimators.hdmap_model import HDMapModel, nominal_layout
 from src.estimators.hdmap_prior import MapLitePrior
 from src.estimators.hdmap_render import render
@@ -55,6 +63,8 @@ console = Console()
 ROWS = ("raw_osm", "prior", "maplite2", "oracle")
 ROW_NAMES = {"raw_osm": "Raw OSM", "prior": "MapLite Prior", "maplite2": "MapLite 2.0", "oracle": "Oracle"}
 METRICS = ("trace_accuracy", "iou")
+BOUND = "truth_on_sd"   # ours: the true map placed on the SD map (module doc), not a row of Table 4.2
+BOUND_NAME = "True map placed on the SD map (every prior parameter right)"
 # thesis Table 4.2: mean (std) over its 10 validation sequences
 THESIS = {"raw_osm": {"trace_accuracy": [0.55, 0.40], "iou": [0.59, 0.13]},
           "prior": {"trace_accuracy": [0.87, 0.18], "iou": [0.77, 0.04]},
@@ -204,8 +214,11 @@ def figure_frame(seq: Sequence, sd: SDMap) -> int:
 
 
 def evaluate_sequence(seq: Sequence, ctx: MapContext, prior: MapLitePrior, rows, b, resolution: float,
-                      labeller: LabelRasterizer | None = None, segmenter=None, params=None) -> tuple[dict, Figure]:
-    """Score every row on one sequence; returns its result row and its figure material."""
+                      labeller: LabelRasterizer | None = None, segmenter=None, params=None,
+                      sd_field=None) -> tuple[dict, Figure]:
+    """Score every row on one sequence; returns its result row and its figure material. With
+    ``sd_field`` (the displacement that made ``ctx.sd``) also the bound of any SD-relative prior
+    (module doc) under ``result["bound"]``."""
     scorer = SequenceScorer.build(labeller or ctx.hd, seq.path, float(b.swath_half_width_m),
                                   float(b.eval_resolution_m))
     if b.get("corner_round") is not None:   # override of the prior's corner shapes: one global k
@@ -236,6 +249,9 @@ def evaluate_sequence(seq: Sequence, ctx: MapContext, prior: MapLitePrior, rows,
             raise ValueError(f"benchmark.rows: {row!r}; expected some of {list(ROWS)}")
         result["metrics"][row] = {m: round(v, 4) for m, v in scorer.score(run.rings).items()}
         result["cpu_s"][row] = round(time.process_time() - t0, 2)
+    if sd_field is not None:
+        moved = moved_ground_truth(labeller or ctx.hd, scorer.grid, sd_field)
+        result["bound"] = {BOUND: {m: round(v, 4) for m, v in scorer.score_mask(moved).items()}}
     if fig.road_dt is None:   # no estimator row: the figure shows the ground truth's road DT
         lab = seq.labels(k)
         fig.road_dt = class_dts(lab, lab != IGNORE_INDEX, resolution, float(b.delta_max_m))["road"]
@@ -249,6 +265,15 @@ def summarise(results: list[dict], rows) -> dict:
         vals = {m: np.array([r["metrics"][row][m] for r in results]) for m in METRICS}
         out[row] = {m: [round(float(v.mean()), 4), round(float(v.std()), 4)] for m, v in vals.items()}
     return out
+
+
+def summarise_bound(results: list[dict]) -> dict:
+    """{BOUND: {metric: [mean, std]}} over the sequences that carry the bound ({} when none does)."""
+    have = [r for r in results if BOUND in r.get("bound", {})]
+    if not have:
+        return {}
+    vals = {m: np.array([r["bound"][BOUND][m] for r in have]) for m in METRICS}
+    return {BOUND: {m: [round(float(v.mean()), 4), round(float(v.std()), 4)] for m, v in vals.items()}}
 
 
 # ---------------------------------------------------------------- setup
@@ -302,14 +327,16 @@ def _run(cfg: DictConfig) -> dict:
     labellers = {n: LabelRasterizer(c.hd) for n, c in contexts.items()}
     results, figures = [], []
     for seq in seqs:
-        res, fig = evaluate_sequence(seq, contexts[seq.map_name], prior, rows, b, dataset.resolution_m,
-                                     labellers[seq.map_name], segmenter, params)
+        ctx = contexts[seq.map_name]
+        res, fig = evaluate_sequence(seq, ctx, prior, rows, b, dataset.resolution_m, labellers[seq.map_name],
+                                     segmenter, params, sd_field=ctx.sd_error_field())
         results.append(res)
         figures.append((seq, fig))
         console.print(f"  {seq.name}: " + ", ".join(
             f"{r} {res['metrics'][r]['trace_accuracy']:.3f}/{res['metrics'][r]['iou']:.3f}" for r in rows))
-    report = summarise(results, rows)
-    per_map = {n: {**summarise([r for r in results if r["map"] == n], rows), "sequences":
+    report = {**summarise(results, rows), **summarise_bound(results)}
+    per_map = {n: {**summarise([r for r in results if r["map"] == n], rows),
+                   **summarise_bound([r for r in results if r["map"] == n]), "sequences":
                    sum(r["map"] == n for r in results), "split": contexts[n].split} for n in contexts}
     report.update({
         "sequences": results, "maps": per_map,
@@ -357,6 +384,9 @@ def table_markdown(report: dict, rows) -> str:
     for r in rows:
         lines.append(f"| {ROW_NAMES[r]} | {_cell(report[r]['trace_accuracy'])} | {_cell(report[r]['iou'])} | "
                      f"{_cell(THESIS[r]['trace_accuracy'])} | {_cell(THESIS[r]['iou'])} |")
+    if BOUND in report:
+        lines.append(f"| {BOUND_NAME} | {_cell(report[BOUND]['trace_accuracy'])} | {_cell(report[BOUND]['iou'])} "
+                     "| | |")
     lines += ["", "Per map (mean (std) trace / IoU):", "", "| map | split | sequences | "
               + " | ".join(ROW_NAMES[r] for r in rows) + " |", "|---|---|---|" + "---|" * len(rows)]
     for name, m in report["maps"].items():
@@ -383,6 +413,8 @@ def _print(report: dict, rows) -> None:
     for r in rows:
         table.add_row(ROW_NAMES[r], f"{_cell(report[r]['trace_accuracy'])} [{_cell(THESIS[r]['trace_accuracy'])}]",
                       f"{_cell(report[r]['iou'])} [{_cell(THESIS[r]['iou'])}]")
+    if BOUND in report:
+        table.add_row(BOUND_NAME, _cell(report[BOUND]["trace_accuracy"]), _cell(report[BOUND]["iou"]))
     console.print(table)
 
 

@@ -12,7 +12,7 @@ from omegaconf import OmegaConf
 from src.data.bev.frames import BevMap
 from src.data.bev.sequences import MapContext, Sequence, split_drives
 from src.data.maps.hd_raster import LabelRasterizer
-from src.data.maps.hd_to_sd import derive_sd_map
+from src.data.maps.hd_to_sd import derive_sd_map, sd_error_field
 from src.data.maps.sd_map import SDEdge, SDMap, SDNode
 from src.estimators.hdmap_fit import fit_hd_map
 from src.estimators.hdmap_metrics import EvalGrid
@@ -102,6 +102,24 @@ def test_sequence_rows_and_outputs(crossroads_case, tmp_path):
     assert (tmp_path / "fig.png").stat().st_size > 10_000
 
 
+def test_prior_bound_is_the_truth_on_the_sd_map(crossroads_case):
+    """``truth_on_sd``: with the exact SD map it is the ground truth itself (1 / 1); with the 2 m error
+    that made ctx.sd it is the truth moved off, no worse than the prior fitted on this crossroads."""
+    hd, prior, ctx, seq = crossroads_case
+    exact = MapContext("crossroads", "heldout", 0, hd, derive_sd_map(hd, 0.0), {})
+    res0, _ = hb.evaluate_sequence(seq, exact, prior, ["prior"], SETTINGS, 0.4,
+                                   sd_field=sd_error_field(hd, perturb_m=0.0))
+    assert res0["bound"] == {hb.BOUND: {"trace_accuracy": 1.0, "iou": 1.0}}
+    res, _ = hb.evaluate_sequence(seq, ctx, prior, ["prior"], SETTINGS, 0.4,
+                                  sd_field=sd_error_field(hd, perturb_m=2.0, seed=0))
+    bound = res["bound"][hb.BOUND]
+    assert 0.8 < bound["iou"] < 1.0 and bound["iou"] >= res["metrics"]["prior"]["iou"]
+    assert hb.summarise_bound([res, res0])[hb.BOUND]["iou"] == [round((bound["iou"] + 1.0) / 2, 4),
+                                                             round(abs(1.0 - bound["iou"]) / 2, 4)]
+    assert hb.summarise_bound([{"metrics": {}}]) == {}
+    assert "bound" not in hb.evaluate_sequence(seq, ctx, prior, ["prior"], SETTINGS, 0.4)[0]
+
+
 def test_unknown_row_is_named(crossroads_case):
     _, prior, ctx, seq = crossroads_case
     with pytest.raises(ValueError, match="benchmark.rows"):
@@ -188,6 +206,9 @@ def test_evaluate_hdmap_end_to_end(tmp_path):
     assert len(data["sequences"]) == drives and data["maps"]["FRA_Anglet-1_1_T-1"]["sequences"] == drives
     assert "FRA_Anglet-1_1_T-1" not in data["settings"]["prior_train_maps"]
     assert report["prior"] == data["prior"]
+    # the world records its SD error, so the prior row's bound comes with it (tests above: its values)
+    assert set(data[hb.BOUND]) == {"trace_accuracy", "iou"} and 0.0 < data[hb.BOUND]["iou"][0] <= 1.0
+    assert all(hb.BOUND in q["bound"] for q in data["sequences"])
     assert (tmp_path / "hdmap_table.md").is_file() and (tmp_path / "hdmap_fig4_6.png").is_file()
 
 

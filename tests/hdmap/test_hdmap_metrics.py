@@ -1,5 +1,6 @@
 """Known answers of the Table 4.2 metrics (src.estimators.hdmap_metrics): a perfect map, a map shifted
-by half a road width, and the swath that keeps far-away road out of the IoU."""
+by half a road width, the swath that keeps far-away road out of the IoU, and the ground truth moved
+by a displacement field."""
 
 import numpy as np
 import pytest
@@ -7,6 +8,7 @@ import pytest
 from src.estimators.hdmap_metrics import (
     EvalGrid,
     SequenceScorer,
+    moved_ground_truth,
     road_iou,
     swath_mask,
     trace_accuracy,
@@ -88,6 +90,40 @@ def test_ground_truth_from_the_hd_map(straight_road):
     out = s.score(shifted)
     assert out["trace_accuracy"] == 0.0
     assert out["iou"] == pytest.approx(1 / 3, abs=0.02)
+
+
+def test_ground_truth_moved_by_a_constant_field_is_the_shifted_map(straight_road):
+    """A constant displacement moves the truth rigidly: the same cells as its lanes drawn shifted."""
+    path = np.array([[-40.0, -5.2], [40.0, -5.2]])
+    s = SequenceScorer.build(straight_road, path, half_width=15.0, resolution=0.2)
+    lanes = [ln.polygon() for ln in straight_road.lanes.values()]
+    shift = np.array([0.6, 5.2])                       # whole cells, so both drawings sample alike
+    moved = moved_ground_truth(straight_road, s.grid, lambda q: np.broadcast_to(shift, q.shape))
+    drawn = s.mask([p + shift for p in lanes])
+    assert np.count_nonzero(moved) > 10_000
+    assert np.count_nonzero(moved != drawn) <= 0.002 * moved.size          # cell-centre ties on the edges only
+    out = s.score_mask(moved)
+    assert out["trace_accuracy"] == 0.0 and out["iou"] == pytest.approx(s.score([p + shift for p in lanes])["iou"],
+                                                                         abs=0.005)
+    still = moved_ground_truth(straight_road, s.grid, lambda q: np.zeros_like(q))
+    np.testing.assert_array_equal(still, s.truth)     # no displacement: the truth itself
+
+
+def test_ground_truth_moved_by_a_varying_field_is_inverted(straight_road):
+    """Cell p takes the truth at q with q + d(q) = p: with d(q) = (0, 0.3 q_y + 2) a road edge at y_e
+    lands at 1.3 y_e + 2 (reading the truth at p - d(p) instead would put it at (y_e + 2) / 0.7)."""
+    path = np.array([[-40.0, 0.0], [40.0, 0.0]])
+    s = SequenceScorer.build(straight_road, path, half_width=15.0, resolution=0.2)
+    field = lambda q: np.stack([np.zeros(q.shape[:-1]), 0.3 * q[..., 1] + 2.0], axis=-1)
+    moved = moved_ground_truth(straight_road, s.grid, field)
+    y = s.grid.cells()[..., 1]                                         # grid rows run along x, columns along y
+    lo, hi = y[s.truth].min() - 0.1, y[s.truth].max() + 0.1            # the road's edges across (cell-centre bounds)
+    along = s.truth.any(axis=1)[:, None]                              # rows (x) the road covers
+    want = along & (y >= 1.3 * lo + 2.0 + 0.3) & (y <= 1.3 * hi + 2.0 - 0.3)   # inside the moved road
+    away = (y < 1.3 * lo + 2.0 - 0.3) | (y > 1.3 * hi + 2.0 + 0.3)
+    assert (hi + 2.0) / 0.7 > 1.3 * hi + 2.0 + 1.0                     # the two readings differ by > 1 m there
+    assert np.count_nonzero(want) > 10_000
+    assert np.all(moved[want]) and not np.any(moved[away])
 
 
 def test_trace_outside_the_grid_counts_as_off_road():

@@ -25,7 +25,7 @@ import numpy as np
 
 from src.data.bev.frames import BevDataset, BevMap, read_bev_dataset
 from src.data.maps.hd_map import HDMap
-from src.data.maps.hd_to_sd import derive_sd_map
+from src.data.maps.hd_to_sd import derive_sd_map, sd_error_field
 from src.data.maps.sd_map import SDMap
 
 DRIVE_CLOCK_S = 1000.0     # src.sim.bev.world: drive k of a map is written at timestamp + 1000 k
@@ -82,6 +82,14 @@ class MapContext:
         n = int(g["drives"][self.split])
         return plan_drives(self.hd, n, _params(DriveParams, g.get("drive")), float(g["frame"]["accumulate_s"]),
                            self.seed)
+
+    def sd_error_field(self):
+        """The displacement field that made ``sd`` from ``hd`` (src.data.maps.hd_to_sd.sd_error_field), or
+        None for a context that does not record the world's SD error (``generator.frame.perturb_m``)."""
+        frame = (self.generator or {}).get("frame") or {}
+        if "perturb_m" not in frame:
+            return None
+        return sd_error_field(self.hd, perturb_m=float(frame["perturb_m"]), seed=self.seed)
 
 
 def _generator(dataset: BevDataset) -> dict:
