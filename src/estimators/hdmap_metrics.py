@@ -28,7 +28,7 @@ from src.data.maps.hd_map import HDMap
 from src.data.maps.hd_raster import BACKGROUND, LabelRasterizer, fill_polygons, grid_coordinates, world_to_pixel
 from src.data.maps.sd_map import resample_polyline
 
-FIXED_POINT_ITERATIONS = 8 # ours: q = p - d(q) contracts by |grad d| (~ SD error / 50 m) per step
+FIXED_POINT_ITERATIONS = 8  # ours: q = p - d(q) contracts by |grad d| (~ SD error / 50 m) per step
 PATH_STEP_M = 0.1          # ours: path samples for the trace and the swath (well below a 0.2 m cell)
 
 

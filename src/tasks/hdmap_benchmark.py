@@ -23,9 +23,9 @@ road distance transform, posterior over the ground truth). The prior file is fit
 
 The bound of the prior row (ours): ``truth_on_sd`` in ``hdmap.json`` (same shape as a row, per
 sequence under "bound") scores the ground truth moved by the SD map's own error field
-(src.data.maps.hd_to_sd.sd_error_field, src.estimators.hdmap_metrics.moved_ground_truth): the
-true HD map expressed exactly relative to the SD map: what a prior with every parameter right
-draws (a prior can only trade on it by hedging its widths, and by little:
+(src.data.maps.hd_to_sd.sd_error_field, src.estimators.hdmap_metrics.moved_ground_truth), i.e.
+the true HD map expressed exactly relative to the SD map, which is what a prior with every
+parameter right draws (a prior can beat it only by hedging its widths, and by little:
 experiments/hdmap_prior_bound.py). It is not a Table 4.2 row; it says how much of the prior row's
 gap to 1 is the SD map's error rather than the prior.
 
@@ -217,7 +217,7 @@ def evaluate_sequence(seq: Sequence, ctx: MapContext, prior: MapLitePrior, rows,
                       labeller: LabelRasterizer | None = None, segmenter=None, params=None,
                       sd_field=None) -> tuple[dict, Figure]:
     """Score every row on one sequence; returns its result row and its figure material. With
-    ``sd_field`` (the displacement that made ``ctx.sd``) also the bound of any SD-relative prior
+    ``sd_field`` (the displacement that made ``ctx.sd``) also the true map placed on the SD map
     (module doc) under ``result["bound"]``."""
     scorer = SequenceScorer.build(labeller or ctx.hd, seq.path, float(b.swath_half_width_m),
                                   float(b.eval_resolution_m))

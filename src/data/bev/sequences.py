@@ -85,7 +85,9 @@ class MapContext:
 
     def sd_error_field(self):
         """The displacement field that made ``sd`` from ``hd`` (src.data.maps.hd_to_sd.sd_error_field), or
-        None for a context that does not record the world's SD error (``generator.frame.perturb_m``)."""
+        None for a context that does not record the world's SD error (``generator.frame.perturb_m``).
+        Computed from ``hd``, the seed and the generator, so a context whose ``sd`` was replaced
+        (dataclasses.replace) no longer matches it."""
         frame = (self.generator or {}).get("frame") or {}
         if "perturb_m" not in frame:
             return None
