@@ -6,7 +6,7 @@ Thin by design: the work is in `src/tasks/train.py`.
 import hydra
 from omegaconf import DictConfig
 
-from src.utils.entry import CONFIG_DIR, set_project_root
+from src.tasks.entry import CONFIG_DIR, set_project_root
 
 set_project_root()
 

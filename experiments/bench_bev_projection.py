@@ -36,8 +36,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import cv2
 import numpy as np
 
-from src.estimators.occlusion_distance_transform import class_distance_transforms
-from src.runtime.bev_projection import (
+from src.runtime.maplite2.distance_transforms import class_distance_transforms
+from src.runtime.maplite2.bev.projection import (
     BevAccumulator,
     BevGridSpec,
     CameraModel,
@@ -111,7 +111,7 @@ def real_fixture() -> dict:
     and the edges the naive SDT puts along lidar gaps versus the occlusion-aware one."""
     from scipy import ndimage
 
-    from src.estimators.occlusion_distance_transform import signed_distance_transform
+    from src.runtime.maplite2.distance_transforms import signed_distance_transform
 
     path = ROOT.parent / "shared" / "data" / "real" / "lidar_semantickitti" / "000000.bin"
     if not path.is_file():

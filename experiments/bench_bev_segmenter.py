@@ -31,14 +31,14 @@ sys.path.insert(0, str(ROOT))
 import numpy as np
 import torch
 
-from src.utils.checkpoints import selected_checkpoint
+from src.learning.checkpoints import selected_checkpoint
 from src.utils.timing import median_time
 
 
 def _module(ckpt: str | None):
     from omegaconf import OmegaConf
 
-    from src.models.bev_segmentation_module import BevSegmentationModule
+    from src.learning.bev_segmentation.module import BevSegmentationModule
 
     path = Path(ckpt) if ckpt else selected_checkpoint(ROOT / "logs" / "train" / "runs" / "bev_deeplab")
     if path.is_file():
@@ -68,8 +68,8 @@ def main() -> None:
     parser.add_argument("--ckpt", default=None)
     args = parser.parse_args()
 
-    from src.models.onnx_export import export_onnx
-    from src.runtime.bev_segmenter import BevSegmenter, normalise
+    from src.learning.onnx_export import export_onnx
+    from src.runtime.maplite2.segmentation.segmenter import BevSegmenter, normalise
 
     default_threads = torch.get_num_threads()
     module, source = _module(args.ckpt)

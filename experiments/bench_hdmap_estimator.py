@@ -17,7 +17,7 @@ medians, one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1)):
                    derives from the three class transforms (module doc).
 
 Reports the number of in-view parameters (knots, ports, corners) and the L-BFGS-B iterations / cost
-evaluations. The models are per-corner (src.estimators.hdmap_model, ours: one intersection-corner
+evaluations. The models are per-corner (src.runtime.maplite2.hdmap.model, ours: one intersection-corner
 shape per corner in Theta, what ``train.py model=maplite_prior`` now fits), so each update also
 solves the in-view corners; ``--global-corners`` measures the global-k model (no corner parameter). Usage: python experiments/bench_hdmap_estimator.py [--repeats 15]
 Writes experiments/results/bench_hdmap_estimator.json.
@@ -40,16 +40,16 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import cv2
 import numpy as np
 
-from src.data.maps.hd_loader import load_hd_map
-from src.data.maps.hd_paths import intersection_traversal
-from src.data.maps.hd_raster import LabelRasterizer
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.estimators import hdmap_estimator
-from src.estimators.hdmap_estimator import CLASSES, HDMapEstimator
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_model import CORNER
-from src.estimators.hdmap_prior import fit_prior
-from src.estimators.occlusion_distance_transform import class_distance_transforms
+from src.maps.hd_loader import load_hd_map
+from src.maps.hd_paths import intersection_traversal
+from src.maps.hd_raster import LabelRasterizer
+from src.maps.hd_to_sd import derive_sd_map
+from src.runtime.maplite2.hdmap import estimator as hdmap_estimator
+from src.runtime.maplite2.hdmap.estimator import CLASSES, HDMapEstimator
+from src.runtime.maplite2.hdmap.fit import fit_hd_map
+from src.runtime.maplite2.hdmap.model import CORNER
+from src.runtime.maplite2.hdmap.prior import fit_prior
+from src.runtime.maplite2.distance_transforms import class_distance_transforms
 
 REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real")) / "hd_maps"
 TRAIN = {"lanelet2_karlsruhe_mapping_example": REAL / "lanelet2_karlsruhe_mapping_example.osm",

@@ -33,8 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from src.estimators.lgpr_correlation import CorrelationLocalizer, _Scorer, correlation
-from src.estimators.lgpr_map import LgprMap
+from src.runtime.lgpr.correlation import CorrelationLocalizer, _Scorer, correlation
+from src.runtime.lgpr.map import LgprMap
 
 SENSOR_HZ = 126.0
 PACKED = ROOT / "data" / "cache" / "grounded_packed" / "grounded_synth"

@@ -32,7 +32,7 @@ SENSOR_HZ = 126.0
 
 
 def default_module():
-    from src.models.lgprnet_module import LGPRNetModule
+    from src.learning.lgprnet.module import LGPRNetModule
 
     cfg = OmegaConf.load(ROOT / "configs/model/lgprnet.yaml").model
     kwargs = {k: v for k, v in OmegaConf.to_container(cfg).items() if k != "_target_"}
@@ -59,7 +59,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/bench_lgprnet.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    from src.models.onnx_export import export_onnx
+    from src.learning.onnx_export import export_onnx
     from src.runtime.onnx_model import OnnxModel
 
     module = default_module().eval()
@@ -79,7 +79,7 @@ def main() -> None:
 
     packed = ROOT / "data/cache/grounded_packed/grounded_synth"
     if (packed / "run_0001" / "manifest.json").exists():
-        from src.data.lgpr_datamodule import LGPRWindowDataModule
+        from src.learning.lgprnet.datamodule import LGPRWindowDataModule
 
         dcfg = OmegaConf.load(ROOT / "configs/data/lgpr_windows.yaml")
         dm = LGPRWindowDataModule(root=str(ROOT / "data/grounded_synth"), packed_dir=str(packed.parent),
@@ -105,8 +105,8 @@ def main() -> None:
     map_dir, target_dir = packed / "run_0011", packed / "run_0012"
     if (map_dir / "manifest.json").exists() and (target_dir / "manifest.json").exists():
         from src.data.grounded.packer import open_packed
-        from src.runtime.lgpr_windows_np import WindowGeometry
-        from src.runtime.lgprnet_localizer import LGPRNetLocalizer
+        from src.runtime.lgpr.windows import WindowGeometry
+        from src.runtime.lgpr.lgprnet_localizer import LGPRNetLocalizer
 
         run = open_packed(target_dir)
         frames, p = run.frames("gmr"), run.poses

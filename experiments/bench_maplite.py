@@ -46,17 +46,17 @@ def main() -> dict:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})   # one core
     except (AttributeError, OSError):
         pass
-    from src.data.maps import read_osm
-    from src.estimators.ekf import make_local_ekf
-    from src.estimators.road_distance_map import RoadDistanceMap
-    from src.estimators.topometric_registration import TopometricRegistration
-    from src.runtime.route_planner import (
+    from src.maps import read_osm
+    from src.runtime.ekf import make_local_ekf
+    from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
+    from src.runtime.maplite.localization.registration import TopometricRegistration
+    from src.runtime.maplite.planning.route_planner import (
         FastReplanner,
         RoadGraph,
         fast_update,
         networkx_astar_length,
     )
-    from src.runtime.variational_planner import VariationalPlanner
+    from src.runtime.maplite.planning.variational_planner import VariationalPlanner
     from src.sim.maplite.closed_loop import Scenario, start_pose_towards
     from src.sim.maplite.sensors import Lidar, SensorParams
 
@@ -73,7 +73,7 @@ def main() -> dict:
     nodes = list(sd.nodes)
 
     # registration
-    from src.runtime.route_planner import RouteError
+    from src.runtime.maplite.planning.route_planner import RouteError
     for i in range(5, 300):                     # a start/goal pair with a route between them
         a, goal = sd.nodes[nodes[i]].xy, sd.nodes[nodes[-i]].xy
         try:
@@ -134,7 +134,7 @@ def main() -> dict:
 
     # variational planner on real scans from the world
     vp = VariationalPlanner()
-    from src.estimators.se2 import to_frame
+    from src.geometry.se2 import to_frame
     ref = to_frame(start, sc.true_route(rp.route.points))
 
     def vplan():

@@ -46,8 +46,8 @@ from experiments.bench_hdmap_estimator import (
     drive_poses,
     heldout_prior_and_maps,
 )
-from src.data.maps.hd_raster import LabelRasterizer
-from src.runtime.maplite2_pipeline import MapLite2Pipeline, PipelineParams
+from src.maps.hd_raster import LabelRasterizer
+from src.runtime.maplite2.pipeline import MapLite2Pipeline, PipelineParams
 
 GOAL_S = 0.100                 # issue 7: estimator <= 100 ms; the pipeline against 10 Hz
 RATE_HZ, SPEED = 10.0, 8.0
@@ -142,7 +142,7 @@ def main() -> None:
         "pipeline_plus_add_scan_per_frame_cpu_s": round(pipe_cpu + args.every * float(np.median(add_cpu)), 5),
     }
     if args.segmenter:
-        from src.runtime.bev_segmenter import BevSegmenter
+        from src.runtime.maplite2.segmentation.segmenter import BevSegmenter
 
         seg = BevSegmenter(args.segmenter, threads=1)
         seg_cpu, seg_ok = [], 0

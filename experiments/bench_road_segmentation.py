@@ -33,7 +33,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 import torch
 
-from src.utils.checkpoints import selected_checkpoint
+from src.learning.checkpoints import selected_checkpoint
 from src.utils.timing import median_time
 
 THESIS_SVM_S = 0.19
@@ -59,7 +59,7 @@ def _scan(path: str | None):
 
 
 def _module(name: str):
-    from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
+    from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
 
     ckpt = selected_checkpoint(ROOT / "logs" / "train" / "runs" / f"road_{name}")
     cls = RoadSVMModule if name == "svm" else RoadNetModule
@@ -80,10 +80,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    from src.data.lidar.dataset import scan_to_item
-    from src.models.onnx_export import export_onnx
-    from src.runtime.road_features import road_features
-    from src.runtime.road_segmenter import RoadSegmenter
+    from src.learning.road_segmentation.dataset import scan_to_item
+    from src.learning.onnx_export import export_onnx
+    from src.runtime.maplite.perception.road_features import road_features
+    from src.runtime.maplite.perception.road_segmenter import RoadSegmenter
 
     scan = _scan(args.scan)
     models, sources = {}, {}

@@ -3,7 +3,7 @@
 The MapLite prior (thesis 4.3.3 "HD Map Initialization") is built from the SD map alone, so the SD
 map's error is in it. This measures how much of the hdmap benchmark's prior row any prior of that
 kind could recover, on the benchmark's 10 val / held-out sequences, per SD error ``perturb_m`` (the
-peak of the smooth displacement field of src.data.maps.hd_to_sd; the BEV world uses 8 m) and over
+peak of the smooth displacement field of src.maps.hd_to_sd; the BEV world uses 8 m) and over
 ``--draws`` fields per setting (seed = the map's world seed + 1000 k, as
 hdmap_prior_vs_sd_error.py; k = 0 is the world's):
 - ``prior``: the MapLite prior, as the benchmark's prior row;
@@ -14,7 +14,7 @@ hdmap_prior_vs_sd_error.py; k = 0 is the world's):
 - ``truth_moved``: the ground-truth road region moved with the SD map's own displacement field,
   i.e. the true HD map expressed exactly relative to the SD map (every parameter of every knot,
   port and corner right): the bound of a perfect SD-relative prior. A cell p of it is road when
-  the truth is road at q with q + d(q) = p (src.estimators.hdmap_metrics.moved_ground_truth).
+  the truth is road at q with q + d(q) = p (src.evaluation.metrics.hdmap.moved_ground_truth).
 
 `python experiments/hdmap_prior_bound.py [--perturb 0 2 4 6 8 10] [--draws 8] [--scales ...]`
 -> experiments/results/hdmap_prior_bound.{json,png}. Needs `world=bev_osm` and the MapLite prior.
@@ -39,13 +39,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from src.data.bev.sequences import read_sequences  # noqa: E402
-from src.data.maps.hd_raster import LabelRasterizer  # noqa: E402
-from src.data.maps.hd_to_sd import derive_sd_map, sd_error_field  # noqa: E402
-from src.estimators.hdmap_metrics import SequenceScorer, moved_ground_truth  # noqa: E402
-from src.estimators.hdmap_model import LB, PORT_L, PORT_R, RB  # noqa: E402
-from src.estimators.hdmap_prior import MapLitePrior  # noqa: E402
-from src.estimators.hdmap_render import render  # noqa: E402
+from src.sim.bev.sequences import read_sequences  # noqa: E402
+from src.maps.hd_raster import LabelRasterizer  # noqa: E402
+from src.maps.hd_to_sd import derive_sd_map, sd_error_field  # noqa: E402
+from src.evaluation.metrics.hdmap import SequenceScorer, moved_ground_truth  # noqa: E402
+from src.runtime.maplite2.hdmap.model import LB, PORT_L, PORT_R, RB  # noqa: E402
+from src.runtime.maplite2.hdmap.prior import MapLitePrior  # noqa: E402
+from src.runtime.maplite2.hdmap.render import render  # noqa: E402
 
 DRAW_SEED_STEP = 1000            # as hdmap_prior_vs_sd_error.py: draw k uses the world seed + 1000 k
 LATERAL_TYPES = (RB, LB, PORT_R, PORT_L)

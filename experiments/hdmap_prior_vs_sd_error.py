@@ -3,7 +3,7 @@
 The prior is placed relative to the SD map, so its IoU against the true road is bounded by how far
 the SD centrelines are from the truth. This replays the hdmap benchmark's Raw OSM and MapLite Prior
 rows on the same 10 val / held-out sequences with each map's SD prior re-derived at several
-``perturb_m`` (the peak of the smooth displacement field, src.data.maps.hd_to_sd; the BEV world
+``perturb_m`` (the peak of the smooth displacement field, src.maps.hd_to_sd; the BEV world
 uses 8 m) and, with ``--draws N``, for N displacement fields per setting (seed = the map's world
 seed + 1000 k; k = 0 is the field the BEV world and the benchmark use), since one field per map
 makes the benchmark's prior row a sample of two draws. ``--oracle`` adds the Oracle row (ground-truth
@@ -42,13 +42,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from src.data.bev.sequences import read_sequences  # noqa: E402
-from src.data.maps.hd_to_sd import derive_sd_map  # noqa: E402
-from src.data.maps.hd_raster import LabelRasterizer  # noqa: E402
-from src.estimators.hdmap_metrics import SequenceScorer  # noqa: E402
-from src.runtime.bev_grid import BevGridSpec  # noqa: E402
-from src.runtime.bev_sdt import sd_distance_channel  # noqa: E402
-from src.tasks.hdmap_benchmark import _prior, _segmenter, evaluate_sequence, load_params, raw_osm_rings  # noqa: E402
+from src.sim.bev.sequences import read_sequences  # noqa: E402
+from src.maps.hd_to_sd import derive_sd_map  # noqa: E402
+from src.maps.hd_raster import LabelRasterizer  # noqa: E402
+from src.evaluation.metrics.hdmap import SequenceScorer  # noqa: E402
+from src.runtime.maplite2.bev.grid import BevGridSpec  # noqa: E402
+from src.runtime.maplite2.bev.sdt import sd_distance_channel  # noqa: E402
+from src.evaluation.hdmap import _prior, _segmenter, evaluate_sequence, load_params, raw_osm_rings  # noqa: E402
 
 ROW_NAMES = {"raw_osm": "Raw OSM", "raw_osm_one_lane": "Raw OSM, one lane width in all",
              "prior": "MapLite Prior", "maplite2": "MapLite 2.0 (segmenter)",

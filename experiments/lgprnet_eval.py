@@ -4,7 +4,7 @@ Two evaluations of a trained checkpoint (thesis 5.7.4 protocol on the synthetic 
 1. windows (val and test routes, sampled as in training, target uniform in the window):
    mean / lateral / longitudinal error (m), yaw RMSE (rad) and the Eq. 6.1 score per target
    weather, the same for the window-centre baseline, and the AUC of the in-window probability;
-2. causal runs (``src.runtime.lgprnet_localizer.localize_run`` on the exported ONNX): each test
+2. causal runs (``src.runtime.lgpr.lgprnet_localizer.localize_run`` on the exported ONNX): each test
    target run against the clear map of its route, prior = previous estimate (GPS at the start and
    after a no-fix, searched over +-``--acquire-m`` along the track; the benchmark's tracking gate
    and window phases).
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def window_eval(module, dm, split: str) -> dict:
     from src.data.grounded.layout import WEATHERS
-    from src.models.lgprnet_module import auc, error_summary
+    from src.learning.lgprnet.module import auc, error_summary
 
     errs, bases, weathers, probs, insides = [], [], [], [], []
     with torch.no_grad():
@@ -52,8 +52,8 @@ def window_eval(module, dm, split: str) -> dict:
 
 def causal_eval(onnx_path: Path, dm, geom, every: int, acquire_m: float, gate_m, phases: int = 1) -> dict:
     from src.data.grounded.reader import parse_runs_csv
-    from src.data.lgpr_windows import select_pairs
-    from src.runtime.lgprnet_localizer import LGPRNetLocalizer, localize_run
+    from src.learning.lgprnet.windows import select_pairs
+    from src.runtime.lgpr.lgprnet_localizer import LGPRNetLocalizer, localize_run
 
     runs = parse_runs_csv(dm.root / "runs.csv")
     out: dict = {}
@@ -94,9 +94,9 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/lgprnet_eval.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    from src.data.lgpr_datamodule import LGPRWindowDataModule
-    from src.models.lgprnet_module import LGPRNetModule
-    from src.runtime.lgpr_windows_np import WindowGeometry
+    from src.learning.lgprnet.datamodule import LGPRWindowDataModule
+    from src.learning.lgprnet.module import LGPRNetModule
+    from src.runtime.lgpr.windows import WindowGeometry
 
     module = LGPRNetModule.load_from_checkpoint(str(args.ckpt), map_location="cpu").eval()
     dcfg = OmegaConf.load(ROOT / "configs/data/lgpr_windows.yaml")

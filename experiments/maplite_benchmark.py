@@ -1,6 +1,6 @@
 """Run the MapLite benchmark (thesis Table 3.2, Fig. 3-5, random destinations) without the
 evaluate.py dispatch: composes configs/evaluate.yaml with benchmark=maplite and calls
-src.sim.maplite.evaluate.run_benchmark. `python experiments/maplite_benchmark.py [overrides...]`
+src.evaluation.maplite.run_benchmark. `python experiments/maplite_benchmark.py [overrides...]`
 e.g. `benchmark.random_km=2 benchmark.workers=1`.
 """
 
@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 def main(overrides):
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = compose(config_name="evaluate", overrides=["benchmark=maplite", *overrides])
-    from src.sim.maplite.evaluate import run_benchmark
+    from src.evaluation.maplite import run_benchmark
 
     bench = OmegaConf.to_container(cfg.benchmark, resolve=True)
     report = run_benchmark(bench)

@@ -61,7 +61,7 @@ def imu_yaw_axis(data) -> tuple[int, float]:
 
 
 def fuse(data, process_noise=None) -> dict:
-    from src.estimators.ekf import THESIS_PROCESS_NOISE, make_local_ekf
+    from src.runtime.ekf import THESIS_PROCESS_NOISE, make_local_ekf
     from src.geometry.utm import lonlat_to_utm
 
     fix = data["fix"][data["fix"][:, 3] >= 0]

@@ -1,7 +1,7 @@
 """Thesis Table 3.1 (3.4.2) on our data: `python experiments/road_segmentation.py [benchmark.<key>=...]`.
 
 The same as `python evaluate.py benchmark=road_segmentation`: composes configs/evaluate.yaml with
-benchmark=road_segmentation and runs ``src.models.road_segmentation_benchmark.run_benchmark``.
+benchmark=road_segmentation and runs ``src.evaluation.road_segmentation.run_benchmark``.
 Writes experiments/results/road_segmentation.{json,md} and road_segmentation_bev.png.
 """
 
@@ -15,14 +15,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import hydra
 from omegaconf import DictConfig
 
-from src.utils.entry import CONFIG_DIR, set_project_root
+from src.tasks.entry import CONFIG_DIR, set_project_root
 
 set_project_root()
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="evaluate")
 def main(cfg: DictConfig):
-    from src.models.road_segmentation_benchmark import run_benchmark
+    from src.evaluation.road_segmentation import run_benchmark
 
     return run_benchmark(cfg)
 

@@ -1,8 +1,8 @@
-"""src.utils.precision: bf16 autocast is kept on CPUs with bf16 units and on GPUs, dropped elsewhere."""
+"""src.learning.precision: bf16 autocast is kept on CPUs with bf16 units and on GPUs, dropped elsewhere."""
 
 import pytest
 
-from src.utils.precision import cpu_has_bf16, resolve_cpu_precision
+from src.learning.precision import cpu_has_bf16, resolve_cpu_precision
 
 
 @pytest.mark.parametrize("precision, accelerator, cuda, has_bf16, want", [

@@ -51,7 +51,7 @@ def test_correlation_only_without_onnx(tmp_path):
 @pytest.fixture
 def tiny_lgprnet_onnx(tmp_path):
     """A tiny untrained LGPRNet exported as export.py does: exercises the pipeline, not accuracy."""
-    from src.models.onnx_export import export_onnx
+    from src.learning.onnx_export import export_onnx
     from tests.lgprnet.conftest import tiny_module
 
     module = tiny_module().eval()

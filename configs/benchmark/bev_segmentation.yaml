@@ -11,6 +11,6 @@ limit_frames: null        # null: every frame of the held-out map
 threads: 1                # ONNX intra-op threads (runtime per frame is reported)
 figure_frame: null        # frame drawn in bev_segmentation_frame.png; null: the middle one
 calibrate: true           # ours: also score per-class log-prior shifts fitted on the val map for balanced accuracy
-                          #   (src/runtime/bev_decision.py; reported as "calibrated"; the pipeline runs the argmax)
+                          #   (src/runtime/maplite2/segmentation/decision.py; reported as "calibrated"; the pipeline runs the argmax)
 delta_max_m: 10.0         # thesis 4.3.3: delta_max = 10 m (distance-transform clip in the figure)
 output_dir: ${paths.results_dir}

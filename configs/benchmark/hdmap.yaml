@@ -3,7 +3,7 @@
 # distance transforms -> online estimator) and the Oracle (ground-truth labels -> the same
 # estimator), on every sequence (one drive = one traversal, 10 s before to 5 s after, thesis
 # 4.4.1) of the BEV world's val + heldout maps. `python evaluate.py benchmark=hdmap`
-# (src/tasks/hdmap_benchmark.py). Fits the prior (`train.py model=maplite_prior`) and trains the
+# (src/evaluation/hdmap.py). Fits the prior (`train.py model=maplite_prior`) and trains the
 # segmenter (`train.py model=bev_deeplab`) when their files are missing.
 name: hdmap
 data_root: ${paths.data_dir}/bev_synth_osm

@@ -8,7 +8,7 @@ defaults:
   - _self_
 
 name: maplite
-_target_: src.sim.maplite.evaluate.run_benchmark
+_target_: src.evaluation.maplite.run_benchmark
 _convert_: all
 output: ${paths.results_dir}/maplite.json
 seed: 0

@@ -14,7 +14,7 @@ lgprnet_lost_after_s: 0.5      # as the correlation localizer (configs/estimator
 lgprnet_velocity_window_s: 0.25 # as the correlation localizer: constant-velocity prior from the fixes of this window
 lgprnet_gate_m: [0.5, 0.25]     # ours: tracking gate (along, lateral) about the prediction; the correlation localizer's tracking region is +-0.25 m (null: off)
 # ours: each window also with its frames moved by k/phases of the 0.44 m frame spacing, the most probable
-# wins (src/runtime/lgprnet_localizer.py: a target between two frames has no frame that sees its ground)
+# wins (src/runtime/lgpr/lgprnet_localizer.py: a target between two frames has no frame that sees its ground)
 lgprnet_phases: 3
 lgprnet_acquire_m: 2.0    # ours: from a GPS prior, search windows +-2 m along the track (the GPS error bound, sensors.lgpr_gps_error_max_m)
 lgprnet_geometry: null    # null: the window constants stored in the ONNX metadata (n_window, length_m, ...)

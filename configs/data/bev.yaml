@@ -1,6 +1,6 @@
 # BEV semantic segmentation data (thesis 4.3.2): the BEV world's train/val/heldout maps
 # (src/data/bev/frames.py format). Generated with `python simulate.py world=${data.world}` when root has no manifest.json.
-_target_: src.data.bev.datamodule.BevDataModule
+_target_: src.learning.bev_segmentation.datamodule.BevDataModule
 root: ${paths.data_dir}/bev_synth_osm
 world: bev_osm              # ours: the world=bev maps + HD maps synthesised from real OSM networks as extra TRAIN maps
                             # (configs/world/bev_osm.yaml; val / held-out frames are world=bev's). Held-out Starnberg,

@@ -1,6 +1,6 @@
 # Lidar road segmentation data (thesis 3.4.2): the synthetic world's splits, or real SemanticKITTI scans.
 # `data.source=semantickitti` fine-tunes on train_scans and tests on test_scans.
-_target_: src.data.lidar.datamodule.LidarDataModule
+_target_: src.learning.road_segmentation.datamodule.LidarDataModule
 root: ${paths.data_dir}/lidar_synth
 source: synthetic           # synthetic | semantickitti
 generate_if_missing: true   # write the lidar world (configs/world/lidar.yaml defaults) if root has no split.csv

@@ -1,6 +1,6 @@
 # Online structured HD map estimator, MapLite 2.0 belief update (thesis 4.3.3 "Belief Update";
-# src/estimators/hdmap_estimator.py, whose docstring gives the cost and the update rules).
-# Read by src.estimators.hdmap_estimator.load_estimator_params(cfg) -> HDMapEstimatorParams.
+# src/runtime/maplite2/hdmap/estimator.py, whose docstring gives the cost and the update rules).
+# Read by src.runtime.maplite2.hdmap.estimator.load_estimator_params(cfg) -> HDMapEstimatorParams.
 # The thesis gives delta_max only; W_mu and W_Sigma were "tuned for best performance" without
 # values. Every other value is ours, measured in tests/hdmap/test_hdmap_estimator.py and
 # experiments/bench_hdmap_estimator.py.
@@ -37,7 +37,7 @@ min_width_m: 3.0           #   min_width_m (one lane), for knots whose rb and lb
                            #   w 10, 2 m 0.902 / 0.925; w 10, 3 m 0.903 / 0.926; w 10, 4 m 0.903 / 0.925
 line_blur_m: 0.2          # ours: Gaussian sigma (m) on the lane-line field: rounds the ridge of a 1-2 cell line
 view_margin_m: 0.5         # ours: in view = every point of X(theta) this far inside the grid, with data
-port_samples: 5            # ours: points along a port line (as src/estimators/hdmap_render.py)
+port_samples: 5            # ours: points along a port line (as src/runtime/maplite2/hdmap/render.py)
 max_step_sigmas: 3.0       # ours: a parameter moves at most 3 prior sigmas per frame ...
 max_step_m: 7.5            # ours: ... and at most 7.5 m (metre parameters) ... With the robust knot prior the step
                            #   bound is what limits a knot seen in one or two frames. MapLite 2.0 IoU over 8 SD

@@ -2,7 +2,7 @@
 # an adaptive particle swarm over the 5-DOF pose (x, y, yaw, roll, pitch) in the map tunnel.
 # The thesis gives no numbers for the swarm ([32] tunes them online); every value below marked
 # "ours" is our choice, measured in experiments/bench_lgpr_correlation.py and tests/estimators.
-# Read by src.estimators.lgpr_correlation.localize_run(map_run, target_run, cfg) / CorrelationConfig.
+# Read by src.runtime.lgpr.correlation.localize_run(map_run, target_run, cfg) / CorrelationConfig.
 
 # -- search levels: "the number of particles, the size of the search region, and the number of
 #    iterations are tuned online" (5.4.2). Levels run in order until one's best r reaches `accept`.

@@ -1,4 +1,4 @@
-# MapLite stack tunables (src.runtime.maplite_stack.StackParams). Thesis values name their section;
+# MapLite stack tunables (src.runtime.maplite.stack.StackParams). Thesis values name their section;
 # "ours" marks values the thesis does not give.
 wheelbase: 2.7               # ours: Toyota Prius wheelbase (the thesis's car, 3.4)
 lookahead: 8.0               # 3.4.1: pure pursuit lookahead d = 8 m (at speed)

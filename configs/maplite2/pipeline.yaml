@@ -1,6 +1,6 @@
-# The car-side MapLite 2.0 pipeline (thesis 4.3, Fig. 4-2; src/runtime/maplite2_pipeline.py):
+# The car-side MapLite 2.0 pipeline (thesis 4.3, Fig. 4-2; src/runtime/maplite2/pipeline.py):
 # BEV projection -> SDT channel -> ONNX segmenter -> class distance transforms -> estimator.
-# Read by src.runtime.maplite2_pipeline.load_pipeline_params(cfg, root=<repo root>).
+# Read by src.runtime.maplite2.pipeline.load_pipeline_params(cfg, root=<repo root>).
 
 grid_m: 51.2                 # ours (as the BEV world, configs/world/bev): a 51.2 m square centred on the vehicle
 resolutions: [0.2, 0.4, 0.8] # thesis 4.3.2 "several resolutions"; finest 0.2 m = the output grid

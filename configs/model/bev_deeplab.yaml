@@ -1,15 +1,15 @@
 # @package _global_
-# Six-channel DeepLabv3 BEV segmenter (thesis 4.3.2; src/models/bev_deeplab.py,
-# src/models/bev_segmentation_module.py). `python train.py model=bev_deeplab` trains the CPU-sized
+# Six-channel DeepLabv3 BEV segmenter (thesis 4.3.2; src/learning/bev_segmentation/deeplab.py,
+# src/learning/bev_segmentation/module.py). `python train.py model=bev_deeplab` trains the CPU-sized
 # default on the BEV world; `experiment=bev_deeplab_full` is the thesis-sized ResNet-101 on GPU.
 defaults:
   - override /data: bev
-  - override /trainer: cpu_bf16   # ours: bf16 autocast; float32 on CPUs without bf16 units (src/utils/precision.py)
+  - override /trainer: cpu_bf16   # ours: bf16 autocast; float32 on CPUs without bf16 units (src/learning/precision.py)
 
 model:
-  _target_: src.models.bev_segmentation_module.BevSegmentationModule
+  _target_: src.learning.bev_segmentation.module.BevSegmentationModule
   name: bev_deeplab
-  net:                        # src.models.bev_deeplab.BevDeepLab
+  net:                        # src.learning.bev_segmentation.deeplab.BevDeepLab
     backbone: resnet18        # ours: CPU-sized; the thesis uses resnet101 (experiment=bev_deeplab_full)
     output_stride: 16         # ours: CPU-sized (DeepLabv3 at 8 = experiment=bev_deeplab_full); the decoder restores detail
     head_channels: 128        # ours: ASPP width (DeepLabv3: 256)

@@ -1,11 +1,11 @@
 # @package _global_
-# LGPRNet (thesis 5.6.2, Fig. 5-7; src/models/lgprnet.py, src/models/lgprnet_module.py).
+# LGPRNet (thesis 5.6.2, Fig. 5-7; src/learning/lgprnet/net.py, src/learning/lgprnet/module.py).
 # Selecting it also selects the LGPRNet window data (configs/data/lgpr_windows.yaml).
 defaults:
   - /data/lgpr_windows@data
 
 model:
-  _target_: src.models.lgprnet_module.LGPRNetModule
+  _target_: src.learning.lgprnet.module.LGPRNetModule
   name: lgprnet
   geometry:
     n_window: 9             # N_W map frames; N_F = N_W + 1 = 10 with the target (5.6.2)
@@ -26,7 +26,7 @@ model:
   corr_stretches: [0.917, 0.943, 0.971, 1.0, 1.03, 1.06, 1.09]
   corr_hidden: 128
   # ours: false = the lateral output is the correlation peak (sub-channel), the fc refines longitudinal,
-  # rotation and in-window only; on held-out windows the fc's lateral offset added error (src/models/lgprnet.py)
+  # rotation and in-window only; on held-out windows the fc's lateral offset added error (src/learning/lgprnet/net.py)
   lateral_refine: false
   aux_hidden: 64            # aux head fc width (GoogLeNet: 1024)
   dropout: 0.1

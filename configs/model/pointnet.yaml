@@ -4,7 +4,7 @@ defaults:
   - override /data: lidar
 
 model:
-  _target_: src.models.road_segmentation_module.RoadNetModule
+  _target_: src.learning.road_segmentation.module.RoadNetModule
   name: pointnet
   arch: pointnet
   lr: 0.002             # ours
@@ -12,7 +12,7 @@ model:
   window: ${data.window}
   n_lasers: 64
   epochs: 8             # ours: CPU-sized training budget
-  net:                  # src.models.pointnet_seg.PointNetSeg
+  net:                  # src.learning.road_segmentation.pointnet.PointNetSeg
     local_widths: [64, 64]
     global_widths: [128, 256]
     head_widths: [128, 64]

@@ -4,7 +4,7 @@ defaults:
   - override /data: lidar
 
 model:
-  _target_: src.models.road_segmentation_module.RoadNetModule
+  _target_: src.learning.road_segmentation.module.RoadNetModule
   name: sparseconv
   arch: sparseconv
   lr: 0.003             # ours
@@ -12,7 +12,7 @@ model:
   window: ${data.window}
   n_lasers: 64
   epochs: 4             # ours: CPU-sized training budget
-  net:                  # src.models.sparseconv_unet.SparseConvUNet
+  net:                  # src.learning.road_segmentation.sparseconv_unet.SparseConvUNet
     widths: [16, 32, 64]
     voxel_size: 0.3     # ours: m
     extent: [76.8, 76.8, 4.8]   # ours: +- m around the sensor (x, y, z)

@@ -5,7 +5,7 @@ defaults:
   - override /data: lidar
 
 model:
-  _target_: src.models.road_segmentation_module.RoadSVMModule
+  _target_: src.learning.road_segmentation.module.RoadSVMModule
   name: svm
   c: 0.1                # ours: LinearSVC regularisation (thesis gives none)
   max_samples: 400000   # ours: points the SVM is fitted on (random subset of the training scans)

@@ -25,7 +25,7 @@ import torch.nn.functional as F
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from src.models.bev_deeplab import BevDeepLab  # noqa: E402
+from src.learning.bev_segmentation.deeplab import BevDeepLab  # noqa: E402
 
 
 def compose(overrides: list[str]):

@@ -2,7 +2,7 @@
 
 Benchmarks ``localization_in_weather`` (Eq. 6.1) and ``multilane_mapping`` (Eq. 6.2) select their
 map/target runs with ``src.data.grounded.challenges`` and score each target run's estimates
-against the RTK ground truth at its LGPR frames (``src.data.grounded.benchmarks``). Estimates come
+against the RTK ground truth at its LGPR frames (``src.evaluation.metrics.grounded``). Estimates come
 from ``benchmark.estimator``:
 
 - ``lgpr_gps``: the LGPR unit's own GPS fix per frame (lgpr/frames.csv), the coarse-pose baseline
@@ -26,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table as RichTable
 
-from src.data.grounded import benchmarks
+from src.evaluation.metrics import grounded as benchmarks
 from src.data.grounded.challenges import localization_in_weather_pairs, multilane_mapping_pairs
 from src.data.grounded.csvio import read_table
 from src.data.grounded.layout import LGPR_GPS_COLUMNS
@@ -68,23 +68,23 @@ def load_estimates(cfg: DictConfig, run, lever: np.ndarray) -> tuple[np.ndarray,
 
 def run(cfg: DictConfig) -> dict:
     if cfg.benchmark.name == "weather":  # both LGPR localizers on Localization in Weather (thesis Table 5.1)
-        from src.tasks.weather_benchmark import run_weather_benchmark
+        from src.evaluation.weather import run_weather_benchmark
 
         return run_weather_benchmark(cfg)
     if cfg.benchmark.name == "road_segmentation":  # lidar benchmark (thesis Table 3.1), no GROUNDED data
-        from src.models.road_segmentation_benchmark import run_benchmark
+        from src.evaluation.road_segmentation import run_benchmark
 
         return run_benchmark(cfg)
     if cfg.benchmark.name == "bev_segmentation":  # MapLite 2.0 BEV segmenter on a held-out real HD map (Fig. 4-5)
-        from src.models.bev_segmentation_benchmark import run_benchmark as run_bev
+        from src.evaluation.bev_segmentation import run_benchmark as run_bev
 
         return run_bev(cfg)
     if cfg.benchmark.name == "hdmap":  # MapLite 2.0 HD maps on held-out real maps (thesis Table 4.2, Fig. 4-6)
-        from src.tasks.hdmap_benchmark import run_benchmark as run_hdmap
+        from src.evaluation.hdmap import run_benchmark as run_hdmap
 
         return run_hdmap(cfg)
     if cfg.benchmark.name == "maplite":  # closed-loop MapLite benchmark (thesis Table 3.2), no GROUNDED data
-        from src.sim.maplite.evaluate import run_benchmark as run_maplite
+        from src.evaluation.maplite import run_benchmark as run_maplite
 
         return run_maplite(OmegaConf.to_container(cfg.benchmark, resolve=True))
     dataset = ensure_grounded(cfg)

@@ -16,7 +16,7 @@ from rich.console import Console
 
 
 def run(cfg: DictConfig) -> str:
-    from src.models.onnx_export import export_onnx
+    from src.learning.onnx_export import export_onnx
 
     console = Console()
     if "_target_" not in cfg.model:

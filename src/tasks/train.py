@@ -9,7 +9,7 @@
    after the data step and says so.
 3. Estimator fits (no Lightning, no data step): a model config holding ``fit`` (with a
    ``_target_``) is fitted by calling it, e.g. ``model=maplite_prior`` (the MapLite prior,
-   src/estimators/hdmap_prior.py); its summary is printed.
+   src/runtime/maplite2/hdmap/prior.py); its summary is printed.
 
 Returns the value of ``monitor`` (for Hydra sweepers) or None.
 """
@@ -21,16 +21,16 @@ from omegaconf import DictConfig, open_dict
 from rich.console import Console
 
 from src.tasks.data import pack_grounded
-from src.utils.instantiate import instantiate_group
+from src.tasks.instantiate import instantiate_group
 
 console = Console()
 
 
 def _cpu_precision(cfg: DictConfig) -> None:
-    """bf16 autocast only where the CPU has bf16 units (src.utils.precision)."""
+    """bf16 autocast only where the CPU has bf16 units (src.learning.precision)."""
     import torch
 
-    from src.utils.precision import cpu_has_bf16, resolve_cpu_precision
+    from src.learning.precision import cpu_has_bf16, resolve_cpu_precision
 
     if not str(cfg.trainer.get("precision", "")).startswith("bf16"):
         return

@@ -1,7 +1,7 @@
 """Reading the project's small JSON files with errors that name the file and field (SPEC section 8).
 
-The MapLite prior (src/estimators/hdmap_prior.py) and saved HD map posteriors
-(src/estimators/hdmap_persist.py) are JSON objects that start with a ``format`` name and a
+The MapLite prior (src/runtime/maplite2/hdmap/prior.py) and saved HD map posteriors
+(src/runtime/maplite2/hdmap/persist.py) are JSON objects that start with a ``format`` name and a
 ``version``; both readers share the file opening and the header check here. numpy-free and
 torch-free, so the car-side code may use it.
 """

@@ -45,7 +45,7 @@ def normalised_batch(n: int = 2, seed: int = 0):
     """(x, y) torch tensors of ``n`` synthetic frames, x normalised as the runtime does."""
     import torch
 
-    from src.runtime.bev_segmenter import normalise
+    from src.runtime.maplite2.segmentation.segmenter import normalise
     rng = np.random.default_rng(seed)
     frames = [synthetic_frame(rng) for _ in range(n)]
     x = torch.from_numpy(normalise(np.stack([f[0] for f in frames]), np.full(6, 0.4), np.full(6, 0.3)))

@@ -1,10 +1,10 @@
-"""The segmenter's decision rule (src/runtime/bev_decision.py): plain arg-max, and per-class
+"""The segmenter's decision rule (src/runtime/maplite2/segmentation/decision.py): plain arg-max, and per-class
 log-prior shifts fitted for balanced accuracy, against cases with a known answer."""
 
 import numpy as np
 import pytest
 
-from src.runtime.bev_decision import decide, fit_class_log_bias, recall_per_class
+from src.runtime.maplite2.segmentation.decision import decide, fit_class_log_bias, recall_per_class
 
 
 def _rare_class_cells(seed=0):

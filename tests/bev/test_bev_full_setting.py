@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from src.models.bev_deeplab import BevDeepLab
+from src.learning.bev_segmentation.deeplab import BevDeepLab
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY_NET = {"backbone": "resnet18", "head_channels": 8, "output_stride": 16, "atrous_rates": [2, 4, 6]}

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.runtime.bev_aggregate import COLOUR_BINS
-from src.runtime.bev_projection import (BevAccumulator, BevGridSpec, CameraModel, cell_centers, paint_points,
+from src.runtime.maplite2.bev.aggregate import COLOUR_BINS
+from src.runtime.maplite2.bev.projection import (BevAccumulator, BevGridSpec, CameraModel, cell_centers, paint_points,
                                         pose_matrix, project_bev)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,7 +98,7 @@ def test_cell_centers_follow_rep103_row0_forward_col0_left():
 
 
 def test_cell_centers_match_the_hd_map_label_rasterizer():
-    hd_raster = pytest.importorskip("src.data.maps.hd_raster")
+    hd_raster = pytest.importorskip("src.maps.hd_raster")
     spec = BevGridSpec.square(12.8, (0.2, 0.4))
     np.testing.assert_allclose(cell_centers(spec), hd_raster.grid_coordinates((0.0, 0.0), 0.0, spec.shape, 0.2),
                                atol=1e-9)
@@ -326,7 +326,7 @@ def _assert_same_frame(a, b):
 
 
 def test_chunked_aggregation_equals_a_single_pass(monkeypatch):
-    from src.runtime import bev_aggregate
+    from src.runtime.maplite2.bev import aggregate as bev_aggregate
     spec = BevGridSpec(4.0, 2.4, 3.2, 4.0, (0.2, 0.4, 0.8))
     clouds, rgbs = _mixed_clouds(np.random.default_rng(7))
     whole = project_bev(clouds, rgbs, spec)
@@ -336,7 +336,7 @@ def test_chunked_aggregation_equals_a_single_pass(monkeypatch):
 
 
 def test_float64_histograms_give_the_same_frame(monkeypatch):
-    from src.runtime import bev_aggregate
+    from src.runtime.maplite2.bev import aggregate as bev_aggregate
     spec = BevGridSpec.square(9.6, (0.2, 0.8))
     clouds, rgbs = _mixed_clouds(np.random.default_rng(8))
     ref = project_bev(clouds, rgbs, spec)
@@ -345,7 +345,7 @@ def test_float64_histograms_give_the_same_frame(monkeypatch):
 
 
 def test_hist_median_is_within_a_bin_of_the_lower_middle_value():
-    from src.runtime.bev_aggregate import hist_median
+    from src.runtime.maplite2.bev.aggregate import hist_median
     rng = np.random.default_rng(9)
     bins, rows = 32, 600
     width = 256 / bins
@@ -374,7 +374,7 @@ def test_hist_median_is_within_a_bin_of_the_lower_middle_value():
 
 
 def test_culling_keeps_every_point_that_can_land_in_the_grid():
-    from src.runtime.bev_grid import grid_affine, invert_pose
+    from src.runtime.maplite2.bev.grid import grid_affine, invert_pose
     rng = np.random.default_rng(10)
     spec = BevGridSpec(9.6, 6.4, 8.0, 4.8, (0.2, 0.4, 0.8))
     acc = BevAccumulator(spec, n_scans=6)

@@ -13,13 +13,13 @@ import pytest
 import torch
 from torch import nn
 
-from src.data.bev.datamodule import BevDataModule, SeededSampler
+from src.learning.bev_segmentation.datamodule import BevDataModule, SeededSampler
 from src.data.bev.frames import IGNORE_INDEX
-from src.models.bev_deeplab import BevDeepLab, widen_first_conv
-from src.models.bev_segmentation_module import (BevSegmentationModule, confusion, masked_cross_entropy,
+from src.learning.bev_segmentation.deeplab import BevDeepLab, widen_first_conv
+from src.learning.bev_segmentation.module import (BevSegmentationModule, confusion, masked_cross_entropy,
                                                 masked_dice_loss, scores)
-from src.models.onnx_export import export_onnx
-from src.runtime.bev_segmenter import BevSegmenter, normalise, window_starts
+from src.learning.onnx_export import export_onnx
+from src.runtime.maplite2.segmentation.segmenter import BevSegmenter, normalise, window_starts
 from src.runtime.onnx_model import ModelMetadataError
 from tests.bev.synthetic_bev import normalised_batch, synthetic_frame, write_dataset
 
@@ -84,7 +84,7 @@ def test_missing_dataset_is_reported_or_generated(tmp_path, monkeypatch):
     with pytest.raises(FileNotFoundError, match="simulate.py world=bev"):
         BevDataModule(root=str(tmp_path / "none"), generate_if_missing=False).prepare_data()
     calls = []
-    monkeypatch.setattr("src.data.bev.datamodule.subprocess.run", lambda cmd, **kw: calls.append(cmd))
+    monkeypatch.setattr("src.learning.bev_segmentation.datamodule.subprocess.run", lambda cmd, **kw: calls.append(cmd))
     BevDataModule(root=str(tmp_path / "none"), world_overrides=["size=default"]).prepare_data()
     assert calls and calls[0][1:4] == ["simulate.py", "world=bev", f"world.root={tmp_path / 'none'}"]
     assert calls[0][-1] == "size=default"
@@ -356,7 +356,7 @@ def test_export_task_model_bev_deeplab(trained):
     from hydra import compose, initialize_config_dir
 
     from src.tasks.export import run
-    from src.utils.entry import CONFIG_DIR
+    from src.tasks.entry import CONFIG_DIR
 
     tmp, ckpt, _ = trained
     out = tmp / "bev.onnx"
@@ -370,7 +370,7 @@ def test_export_task_model_bev_deeplab(trained):
 def test_benchmark_on_the_heldout_map(trained, tiny_bev, tmp_path):
     from omegaconf import OmegaConf
 
-    from src.models.bev_segmentation_benchmark import run_benchmark
+    from src.evaluation.bev_segmentation import run_benchmark
 
     _, ckpt, _ = trained
     cfg = OmegaConf.create({"benchmark": {
@@ -407,7 +407,7 @@ def test_benchmark_on_the_heldout_map(trained, tiny_bev, tmp_path):
 
 
 def test_intersection_recall_by_depth_known_answer():
-    from src.models.bev_segmentation_benchmark import DepthRecall, intersection_depth_m
+    from src.evaluation.bev_segmentation import DepthRecall, intersection_depth_m
 
     # a road strip (rows 0-9) feeding a junction (rows 10-39), 0.2 m cells: junction cell r lies
     # (r - 9) cells = 0.2 (r - 9) m from the nearest road cell

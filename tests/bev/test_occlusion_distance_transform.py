@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from src.estimators.occlusion_distance_transform import class_distance_transforms, signed_distance_transform
+from src.runtime.maplite2.distance_transforms import class_distance_transforms, signed_distance_transform
 
 RES = 0.2
 
@@ -144,7 +144,7 @@ def test_real_semantickitti_bev_has_fewer_edges_than_the_naive_transform():
     import os
     from pathlib import Path
 
-    from src.runtime.bev_projection import BevGridSpec, project_bev
+    from src.runtime.maplite2.bev.projection import BevGridSpec, project_bev
 
     real = Path(os.environ.get("MAPLITE_REAL_DATA", Path(__file__).resolve().parents[3] / "shared" / "data" / "real"))
     path = real / "lidar_semantickitti" / "000000.bin"

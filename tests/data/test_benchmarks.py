@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from src.data.grounded.benchmarks import (
+from src.evaluation.metrics.grounded import (
     MultiLaneMetrics,
     WeatherMetrics,
     aggregate_runs,

@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 import yaml
 
-from src.estimators.lgpr_correlation import (
+from src.runtime.lgpr.correlation import (
     NO_FIX,
     OK,
     CorrelationConfig,
     CorrelationLocalizer,
     correlation,
 )
-from src.estimators.lgpr_map import LgprMap
+from src.runtime.lgpr.map import LgprMap
 from tests.estimators.lgpr_correlation_world import curved_path, offset, probe
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "estimator" / "lgpr_correlation.yaml"
@@ -127,7 +127,7 @@ def test_bad_input_is_no_fix_not_an_exception(scene):
 
 def test_config_file_holds_the_defaults():
     raw = yaml.safe_load(CONFIG.read_text())
-    from src.estimators.lgpr_correlation import RunConfig, _split_config
+    from src.runtime.lgpr.correlation import RunConfig, _split_config
 
     loc, run = _split_config(raw)
     assert loc == CorrelationConfig() and run == RunConfig()

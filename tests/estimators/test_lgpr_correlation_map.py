@@ -1,10 +1,10 @@
-"""The map tunnel and its 5-DOF interpolation (thesis 5.4.2, src/estimators/lgpr_map.py)."""
+"""The map tunnel and its 5-DOF interpolation (thesis 5.4.2, src/runtime/lgpr/map.py)."""
 
 import numpy as np
 import pytest
 
-from src.estimators.lgpr_correlation import _Scorer, correlation
-from src.estimators.lgpr_map import ArrayGeometry, LgprMap
+from src.runtime.lgpr.correlation import _Scorer, correlation
+from src.runtime.lgpr.map import ArrayGeometry, LgprMap
 from tests.estimators.lgpr_correlation_world import curved_path, offset, probe
 
 

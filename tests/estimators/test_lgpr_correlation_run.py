@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.estimators.lgpr_correlation import localize_run, write_estimates_csv
-from src.estimators.lgpr_map import ArrayGeometry, LgprMap
+from src.runtime.lgpr.correlation import localize_run, write_estimates_csv
+from src.runtime.lgpr.map import ArrayGeometry, LgprMap
 from src.geometry.angles import angle_diff
 from tests.estimators.lgpr_correlation_world import FakeRun, curved_path, offset, probe
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.data.maps.hd_map import HDLane
-from src.data.maps.hd_structure import assemble_hd_map
+from src.maps.hd_map import HDLane
+from src.maps.hd_structure import assemble_hd_map
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
@@ -81,9 +81,9 @@ def need(path: Path) -> Path:
 @pytest.fixture(scope="session")
 def train_fits():
     """Fits of the BEV world's train maps against their SD maps (perturb_m 8, seed 0), loaded once."""
-    from src.data.maps.hd_loader import load_hd_map
-    from src.data.maps.hd_to_sd import derive_sd_map
-    from src.estimators.hdmap_fit import fit_hd_map
+    from src.maps.hd_loader import load_hd_map
+    from src.maps.hd_to_sd import derive_sd_map
+    from src.runtime.maplite2.hdmap.fit import fit_hd_map
 
     out = {}
     for name, path in TRAIN_MAPS.items():

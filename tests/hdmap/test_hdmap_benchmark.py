@@ -1,4 +1,4 @@
-"""The Table 4.2 harness (src.tasks.hdmap_benchmark, src.data.bev.sequences): Raw OSM known answer,
+"""The Table 4.2 harness (src.evaluation.hdmap, src.sim.bev.sequences): Raw OSM known answer,
 a synthetic crossroads sequence through the Raw OSM and Prior rows, the outputs, the sequences and
 SD prior rebuilt from the BEV world, and `evaluate.py benchmark=hdmap` end to end on it."""
 
@@ -10,14 +10,14 @@ import pytest
 from omegaconf import OmegaConf
 
 from src.data.bev.frames import BevMap
-from src.data.bev.sequences import MapContext, Sequence, split_drives
-from src.data.maps.hd_raster import LabelRasterizer
-from src.data.maps.hd_to_sd import derive_sd_map, sd_error_field
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_metrics import EvalGrid
-from src.estimators.hdmap_prior import fit_prior
-from src.tasks import hdmap_benchmark as hb
+from src.sim.bev.sequences import MapContext, Sequence, split_drives
+from src.maps.hd_raster import LabelRasterizer
+from src.maps.hd_to_sd import derive_sd_map, sd_error_field
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap.fit import fit_hd_map
+from src.evaluation.metrics.hdmap import EvalGrid
+from src.runtime.maplite2.hdmap.prior import fit_prior
+from src.evaluation import hdmap as hb
 
 ROOT = Path(__file__).resolve().parents[2]
 BEV = ROOT / "data" / "bev_synth_osm"
@@ -147,7 +147,7 @@ def _need_world():
     if not (BEV / "manifest.json").is_file():
         pytest.skip(f"{BEV}: no BEV world (python simulate.py world=bev_osm)")
     try:
-        from src.data.bev.sequences import read_sequences
+        from src.sim.bev.sequences import read_sequences
 
         return read_sequences(BEV, maps=["FRA_Anglet-1_1_T-1"])
     except FileNotFoundError as err:
@@ -155,7 +155,7 @@ def _need_world():
 
 
 def test_rebuilt_sd_map_reproduces_the_stored_sdt_channel():
-    from src.runtime.bev_grid import BevGridSpec
+    from src.runtime.maplite2.bev.grid import BevGridSpec
     from src.sim.bev.sdt import sd_distance
 
     dataset, contexts, seqs = _need_world()
@@ -215,7 +215,7 @@ def test_evaluate_hdmap_end_to_end(tmp_path):
 def test_a_drive_plan_that_does_not_reproduce_the_poses_falls_back_to_them():
     from dataclasses import replace
 
-    from src.data.bev.sequences import map_sequences
+    from src.sim.bev.sequences import map_sequences
 
     dataset, contexts, _ = _need_world()
     ctx = contexts["FRA_Anglet-1_1_T-1"]
@@ -225,14 +225,14 @@ def test_a_drive_plan_that_does_not_reproduce_the_poses_falls_back_to_them():
 
 
 class _LabelSegmenter:
-    """The segmenter interface (src.runtime.bev_segmenter) answering with the sequence's ground truth;
+    """The segmenter interface (src.runtime.maplite2.segmentation.segmenter) answering with the sequence's ground truth;
     frame ``fail`` answers ok=False."""
 
     def __init__(self, seq, fail=-1):
         self.seq, self.fail, self.calls = seq, fail, 0
 
     def __call__(self, bev):
-        from src.runtime.bev_segmenter import BevSegmentation
+        from src.runtime.maplite2.segmentation.segmenter import BevSegmentation
 
         i, self.calls = self.calls, self.calls + 1
         if i == self.fail:
@@ -243,7 +243,7 @@ class _LabelSegmenter:
 
 def test_estimator_rows_feed_the_estimator(crossroads_case):
     """maplite2 with a segmenter that answers the ground truth is the oracle; a failed frame is skipped."""
-    pytest.importorskip("src.estimators.hdmap_estimator")
+    pytest.importorskip("src.runtime.maplite2.hdmap.estimator")
     _, prior, ctx, seq = crossroads_case
     params = hb.load_params(OmegaConf.create({"estimator_config": None, "estimator": {}}))
     res, fig = hb.evaluate_sequence(seq, ctx, prior, ["prior", "oracle", "maplite2"], SETTINGS, 0.4,

@@ -1,26 +1,26 @@
 """Per-corner intersection shapes in Theta (ours, beyond the thesis's straight port-to-port lines,
-4.3.1 / 4.4.3; issue 7): the ``corner`` parameter type of src.estimators.hdmap_model, its fit
-(src.estimators.hdmap_fit.fit_corners), prior (src.estimators.hdmap_prior), online estimate
-(src.estimators.hdmap_estimator) and persistence; a prior without the type keeps the global k."""
+4.3.1 / 4.4.3; issue 7): the ``corner`` parameter type of src.runtime.maplite2.hdmap.model, its fit
+(src.runtime.maplite2.hdmap.fit.fit_corners), prior (src.runtime.maplite2.hdmap.prior), online estimate
+(src.runtime.maplite2.hdmap.estimator) and persistence; a prior without the type keeps the global k."""
 
 import numpy as np
 import pytest
 
-from src.data.maps.hd_raster import (
+from src.maps.hd_raster import (
     BACKGROUND,
     INTERSECTION,
     ROAD,
     fill_polygons,
     world_to_pixel,
 )
-from src.estimators import se2
-from src.estimators.hdmap_estimator import HDMapEstimator
-from src.estimators.hdmap_fit import fit_corners, fit_hd_map
-from src.estimators.hdmap_model import CORNER, CORNER_K_MAX, HDMapModel
-from src.estimators.hdmap_persist import load_posterior, save_posterior
-from src.estimators.hdmap_prior import MapLitePrior, PriorFormatError, fit_prior
-from src.estimators.hdmap_render import _boundary_out, corner_curve, render
-from src.estimators.occlusion_distance_transform import class_distance_transforms
+from src.geometry import se2
+from src.runtime.maplite2.hdmap.estimator import HDMapEstimator
+from src.runtime.maplite2.hdmap.fit import fit_corners, fit_hd_map
+from src.runtime.maplite2.hdmap.model import CORNER, CORNER_K_MAX, HDMapModel
+from src.runtime.maplite2.hdmap.persist import load_posterior, save_posterior
+from src.runtime.maplite2.hdmap.prior import MapLitePrior, PriorFormatError, fit_prior
+from src.runtime.maplite2.hdmap.render import _boundary_out, corner_curve, render
+from src.runtime.maplite2.distance_transforms import class_distance_transforms
 from tests.hdmap.test_hdmap_estimator import CLASSES, RES, SHAPE
 from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
 

@@ -1,19 +1,19 @@
 """Curved intersection corners of the HD map model (ours, beyond the thesis's straight port-to-port
-lines, 4.3.1 / 4.4.3): src.estimators.hdmap_render.corner_curve, HDMapModel.corner_round and the
-prior's fitted value (src.estimators.hdmap_prior, src.estimators.hdmap_fit.fit_corner_round)."""
+lines, 4.3.1 / 4.4.3): src.runtime.maplite2.hdmap.render.corner_curve, HDMapModel.corner_round and the
+prior's fitted value (src.runtime.maplite2.hdmap.prior, src.runtime.maplite2.hdmap.fit.fit_corner_round)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators import se2
-from src.estimators.hdmap_fit import fit_corner_round, fit_hd_map
-from src.estimators.hdmap_metrics import EvalGrid
-from src.estimators.hdmap_model import HDMapModel, HDModelError
-from src.estimators.hdmap_prior import MapLitePrior, PriorFormatError, fit_prior
-from src.estimators.hdmap_render import corner_curve, render
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.geometry import se2
+from src.runtime.maplite2.hdmap.fit import fit_corner_round, fit_hd_map
+from src.evaluation.metrics.hdmap import EvalGrid
+from src.runtime.maplite2.hdmap.model import HDMapModel, HDModelError
+from src.runtime.maplite2.hdmap.prior import MapLitePrior, PriorFormatError, fit_prior
+from src.runtime.maplite2.hdmap.render import corner_curve, render
 from tests.hdmap.conftest import ARM_R0, ARM_W
 from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
 

@@ -11,9 +11,9 @@ import yaml
 from scipy.optimize import OptimizeResult
 from scipy.spatial import cKDTree
 
-from src.data.maps.hd_loader import load_hd_map
-from src.data.maps.hd_paths import intersection_traversal
-from src.data.maps.hd_raster import (
+from src.maps.hd_loader import load_hd_map
+from src.maps.hd_paths import intersection_traversal
+from src.maps.hd_raster import (
     BACKGROUND,
     ROAD,
     LabelRasterizer,
@@ -21,20 +21,20 @@ from src.data.maps.hd_raster import (
     grid_coordinates,
     world_to_pixel,
 )
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.data.maps.sd_map import resample_polyline
-from src.estimators import hdmap_estimator
-from src.estimators.hdmap_estimator import (
+from src.maps.hd_to_sd import derive_sd_map
+from src.maps.sd_map import resample_polyline
+from src.runtime.maplite2.hdmap import estimator as hdmap_estimator
+from src.runtime.maplite2.hdmap.estimator import (
     CLASSES,
     HDMapEstimator,
     HDMapEstimatorParams,
     load_estimator_params,
 )
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_model import LB, LINE, PORT_A, PORT_D, PORT_L, PORT_R, RB
-from src.estimators.hdmap_prior import fit_prior
-from src.estimators.hdmap_render import render
-from src.estimators.occlusion_distance_transform import class_distance_transforms
+from src.runtime.maplite2.hdmap.fit import fit_hd_map
+from src.runtime.maplite2.hdmap.model import LB, LINE, PORT_A, PORT_D, PORT_L, PORT_R, RB
+from src.runtime.maplite2.hdmap.prior import fit_prior
+from src.runtime.maplite2.hdmap.render import render
+from src.runtime.maplite2.distance_transforms import class_distance_transforms
 from tests.hdmap.conftest import OTHER_MAPS, ROOT, need
 from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
 

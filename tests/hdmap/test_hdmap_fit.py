@@ -4,11 +4,11 @@ a 4-way crossroads with known widths, lane lines and ports; rendering the fit gi
 import numpy as np
 import pytest
 
-from src.data.maps.hd_raster import fill_polygons, world_to_pixel
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators.hdmap_fit import fit_hd_map, road_region_iou
-from src.estimators.hdmap_render import render
+from src.maps.hd_raster import fill_polygons, world_to_pixel
+from src.maps.hd_to_sd import derive_sd_map
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap.fit import fit_hd_map, road_region_iou
+from src.runtime.maplite2.hdmap.render import render
 from tests.hdmap.conftest import ARM_R0, ARM_R1, ARM_W, ROAD_Y
 
 

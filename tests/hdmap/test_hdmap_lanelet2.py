@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from src.data.maps.hd_loader import load_hd_map
-from src.data.maps.hd_paths import lane_path
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.data.maps.lanelet2_reader import first_node_latlon
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode, resample_polyline
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_model import HDMapModel
-from src.estimators.hdmap_render import render
-from src.runtime.hdmap_lanelet2 import Lanelet2ExportError, export_lanelet2
+from src.maps.hd_loader import load_hd_map
+from src.maps.hd_paths import lane_path
+from src.maps.hd_to_sd import derive_sd_map
+from src.maps.lanelet2_reader import first_node_latlon
+from src.maps.sd_map import SDEdge, SDMap, SDNode, resample_polyline
+from src.runtime.maplite2.hdmap.fit import fit_hd_map
+from src.runtime.maplite2.hdmap.model import HDMapModel
+from src.runtime.maplite2.hdmap.render import render
+from src.runtime.maplite2.hdmap.lanelet2_export import Lanelet2ExportError, export_lanelet2
 from tests.hdmap.conftest import OTHER_MAPS, ROOT, TRAIN_MAPS, need
 from tests.hdmap.test_hdmap_estimator import perturbed
 from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
@@ -272,7 +272,7 @@ def test_a_failing_write_keeps_the_previous_file(crossroads_fit, tmp_path, monke
 
 
 def test_importing_the_exporter_does_not_need_lanelet2():
-    code = "import sys, src.runtime.hdmap_lanelet2; print('lanelet2' in sys.modules)"
+    code = "import sys, src.runtime.maplite2.hdmap.lanelet2_export; print('lanelet2' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], check=False, cwd=ROOT, capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 0, result.stderr

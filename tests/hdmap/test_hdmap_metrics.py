@@ -1,11 +1,11 @@
-"""Known answers of the Table 4.2 metrics (src.estimators.hdmap_metrics): a perfect map, a map shifted
+"""Known answers of the Table 4.2 metrics (src.evaluation.metrics.hdmap): a perfect map, a map shifted
 by half a road width, the swath that keeps far-away road out of the IoU, and the ground truth moved
 by a displacement field."""
 
 import numpy as np
 import pytest
 
-from src.estimators.hdmap_metrics import (
+from src.evaluation.metrics.hdmap import (
     EvalGrid,
     SequenceScorer,
     moved_ground_truth,

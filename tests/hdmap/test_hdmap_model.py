@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators import se2
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_model import TYPE_CLASS, TYPES, HDMapModel, HDModelError
-from src.estimators.hdmap_render import parameter_points, render
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.geometry import se2
+from src.runtime.maplite2.hdmap.fit import fit_hd_map
+from src.runtime.maplite2.hdmap.model import TYPE_CLASS, TYPES, HDMapModel, HDModelError
+from src.runtime.maplite2.hdmap.render import parameter_points, render
 from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
 
 

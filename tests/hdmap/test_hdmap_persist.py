@@ -10,18 +10,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators.hdmap_estimator import HDMapEstimator
-from src.estimators.hdmap_fit import fit_hd_map, road_region_iou
-from src.estimators.hdmap_model import HDMapModel
-from src.estimators.hdmap_persist import (
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap.estimator import HDMapEstimator
+from src.runtime.maplite2.hdmap.fit import fit_hd_map, road_region_iou
+from src.runtime.maplite2.hdmap.model import HDMapModel
+from src.runtime.maplite2.hdmap.persist import (
     FORMAT,
     PosteriorFormatError,
     load_posterior,
     save_posterior,
     structure,
 )
-from src.estimators.hdmap_render import render
+from src.runtime.maplite2.hdmap.render import render
 from tests.hdmap.test_hdmap_estimator import drive, perturbed
 from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
 
@@ -92,7 +92,7 @@ def test_other_version_format_or_sd_map_is_refused(first_pass, tmp_path, straigh
     with pytest.raises(PosteriorFormatError, match="field 'mean'.*shape"):
         load_posterior(_edit(path, tmp_path, mean=data["mean"][:-1]), prior)
     # a file made for another SD map: the straight road's model shares no SD edge with the crossroads
-    from src.data.maps.hd_to_sd import derive_sd_map
+    from src.maps.hd_to_sd import derive_sd_map
 
     other = HDMapModel(derive_sd_map(straight_road, 0.0))
     with pytest.raises(PosteriorFormatError, match=r"crossroads\.json: field 'sd_key'.*made for another SD map"):
@@ -158,9 +158,9 @@ def test_partly_overlapping_sd_map_reuses_the_matching_edges(first_pass, tmp_pat
 def test_starnberg_second_traversal_from_the_saved_posterior(train_fits, tmp_path):
     """Starnberg (never trained on), MapLite prior, oracle DTs: drive GT lane 78 through intersection 1,
     save, load, drive lane 110 through it; road IoU in the 30 m swath of both drives."""
-    from src.data.maps.hd_loader import load_hd_map
-    from src.data.maps.hd_to_sd import derive_sd_map
-    from src.estimators.hdmap_prior import fit_prior
+    from src.maps.hd_loader import load_hd_map
+    from src.maps.hd_to_sd import derive_sd_map
+    from src.runtime.maplite2.hdmap.prior import fit_prior
     from tests.hdmap.conftest import OTHER_MAPS, need
     from tests.hdmap.test_hdmap_estimator import swath_iou
     from tests.hdmap.test_hdmap_lanelet2 import lane_path

@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators.hdmap_fit import FitResult
-from src.estimators.hdmap_model import TYPES, HDMapModel
-from src.estimators.hdmap_prior import (
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap.fit import FitResult
+from src.runtime.maplite2.hdmap.model import TYPES, HDMapModel
+from src.runtime.maplite2.hdmap.prior import (
     MapLitePrior,
     PriorFormatError,
     fit_prior,
@@ -131,7 +131,7 @@ def test_prior_ports_on_a_short_edge_do_not_fold():
     of the short edge past each other, so the road between them would vanish; model_for clips them
     to 0.45 of the edge (no warning: lane counts and degrees are known), leaving every other port
     at the regression's value."""
-    from src.estimators.hdmap_render import render
+    from src.runtime.maplite2.hdmap.render import render
 
     prior = fit_prior(_synthetic_fits(n_maps=4))
     nodes = {0: SDNode(0, np.zeros(2), "intersection"), 1: SDNode(1, np.array([12.0, 0.0]), "intersection")}

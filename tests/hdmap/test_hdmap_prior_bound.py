@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators.hdmap_model import LB, LINE, PORT_D, RB, HDMapModel
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap.model import LB, LINE, PORT_D, RB, HDMapModel
 
 ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("hdmap_prior_bound", ROOT / "experiments" / "hdmap_prior_bound.py")

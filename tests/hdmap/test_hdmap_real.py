@@ -7,11 +7,11 @@ import sys
 import numpy as np
 import pytest
 
-from src.data.maps.hd_loader import load_hd_map
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.estimators.hdmap_fit import fit_hd_map, road_region_iou
-from src.estimators.hdmap_prior import MapLitePrior, fit_prior
-from src.estimators.hdmap_render import render
+from src.maps.hd_loader import load_hd_map
+from src.maps.hd_to_sd import derive_sd_map
+from src.runtime.maplite2.hdmap.fit import fit_hd_map, road_region_iou
+from src.runtime.maplite2.hdmap.prior import MapLitePrior, fit_prior
+from src.runtime.maplite2.hdmap.render import render
 from tests.hdmap.conftest import OTHER_MAPS, ROOT, TRAIN_MAPS, need
 
 # measured (perturb_m 8, seeds 0-3, 0.5 m cells): Karlsruhe 0.902-0.914, A9 0.996-0.998

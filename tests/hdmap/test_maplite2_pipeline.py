@@ -1,4 +1,4 @@
-"""The car-side MapLite 2.0 pipeline (src.runtime.maplite2_pipeline; thesis 4.3, Fig. 4-2): a synthetic
+"""The car-side MapLite 2.0 pipeline (src.runtime.maplite2.pipeline; thesis 4.3, Fig. 4-2): a synthetic
 drive through the crossroads fixture (lidar points on the ground, intensity per ground-truth class)
 run end to end with oracle labels improves the map over the MapLite prior; the same with a tiny
 exported ONNX segmenter runs without error; the SDT channel agrees with the BEV world's; every fault
@@ -8,23 +8,23 @@ import numpy as np
 import pytest
 from scipy.optimize import OptimizeResult
 
-from src.data.maps.hd_raster import (
+from src.maps.hd_raster import (
     BACKGROUND,
     LabelRasterizer,
     fill_polygons,
     grid_coordinates,
     world_to_pixel,
 )
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators import hdmap_estimator
-from src.estimators.hdmap_fit import fit_hd_map
-from src.estimators.hdmap_prior import fit_prior
-from src.estimators.hdmap_render import render
-from src.runtime.bev_grid import BevGridSpec
-from src.runtime.bev_sdt import sd_distance_channel
-from src.runtime.bev_segmenter import BevSegmentation
-from src.runtime.maplite2_pipeline import (
+from src.maps.hd_to_sd import derive_sd_map
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap import estimator as hdmap_estimator
+from src.runtime.maplite2.hdmap.fit import fit_hd_map
+from src.runtime.maplite2.hdmap.prior import fit_prior
+from src.runtime.maplite2.hdmap.render import render
+from src.runtime.maplite2.bev.grid import BevGridSpec
+from src.runtime.maplite2.bev.sdt import sd_distance_channel
+from src.runtime.maplite2.segmentation.segmenter import BevSegmentation
+from src.runtime.maplite2.pipeline import (
     STAGES,
     MapLite2Pipeline,
     PipelineParams,
@@ -135,8 +135,8 @@ def test_labels_argument_equals_the_oracle_hook(scene):
 def tiny_onnx(tmp_path_factory):
     """A tiny untrained DeepLabv3 (tests/bev's TINY_NET) exported with its metadata, as the runtime loads it."""
     torch = pytest.importorskip("torch")
-    from src.models.bev_segmentation_module import BevSegmentationModule
-    from src.models.onnx_export import export_onnx
+    from src.learning.bev_segmentation.module import BevSegmentationModule
+    from src.learning.onnx_export import export_onnx
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -153,7 +153,7 @@ def tiny_onnx(tmp_path_factory):
 
 
 def test_onnx_segmenter_runs_end_to_end(scene, tiny_onnx):
-    from src.runtime.bev_segmenter import BevSegmenter
+    from src.runtime.maplite2.segmentation.segmenter import BevSegmenter
 
     _hd, sd, prior, rast = scene
     pipe = MapLite2Pipeline(sd, prior, BevSegmenter(tiny_onnx, resolution_m=RES), PARAMS, keep_frames=True)

@@ -29,8 +29,8 @@ def runs():
 def tiny_module(seed: int = 0, **geometry):
     import torch
 
-    from src.models.lgprnet_module import LGPRNetModule
-    from src.runtime.lgpr_windows_np import WindowGeometry
+    from src.learning.lgprnet.module import LGPRNetModule
+    from src.runtime.lgpr.windows import WindowGeometry
 
     torch.manual_seed(seed)
     geom = {**WindowGeometry().__dict__, **geometry}
@@ -40,7 +40,7 @@ def tiny_module(seed: int = 0, **geometry):
 @pytest.fixture(scope="session")
 def tiny_onnx(tmp_path_factory):
     """A tiny untrained LGPRNet exported through export_onnx (as export.py does)."""
-    from src.models.onnx_export import export_onnx
+    from src.learning.onnx_export import export_onnx
 
     module = tiny_module().eval()
     path = tmp_path_factory.mktemp("onnx") / "lgprnet.onnx"

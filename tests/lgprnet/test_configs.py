@@ -10,8 +10,8 @@ CONFIGS = str(ROOT / "configs")
 def test_model_lgprnet_selects_window_data():
     with initialize_config_dir(config_dir=CONFIGS, version_base="1.3"):
         cfg = compose("train", overrides=["model=lgprnet"])
-    assert cfg.model._target_ == "src.models.lgprnet_module.LGPRNetModule"
-    assert cfg.data._target_ == "src.data.lgpr_datamodule.LGPRWindowDataModule"
+    assert cfg.model._target_ == "src.learning.lgprnet.module.LGPRNetModule"
+    assert cfg.data._target_ == "src.learning.lgprnet.datamodule.LGPRWindowDataModule"
     assert cfg.data.root.endswith("grounded_synth") and cfg.data.geometry.n_window == 9
     assert cfg.model.geometry.length_m == 3.5 and list(cfg.model.loss_weights) == [0.5, 0.25, 0.25]
 

@@ -1,10 +1,10 @@
-"""Window dataset: route split, pair rules, determinism, labels (src/data/lgpr_windows.py, Table A.1 spirit)."""
+"""Window dataset: route split, pair rules, determinism, labels (src/learning/lgprnet/windows.py, Table A.1 spirit)."""
 
 import numpy as np
 import pytest
 
-from src.data.lgpr_windows import RouteSplit, WindowSampler, select_pairs
-from src.runtime.lgpr_windows_np import WindowGeometry
+from src.learning.lgprnet.windows import RouteSplit, WindowSampler, select_pairs
+from src.runtime.lgpr.windows import WindowGeometry
 from tests.lgprnet.conftest import PACKED, needs_data
 
 SPLIT = RouteSplit(train=(0, 1, 2, 3), val=(4,), test=(5,))
@@ -59,7 +59,7 @@ def test_batch_shapes_and_labels(val_sampler):
 
 @needs_data
 def test_datamodule_fresh_batches_per_epoch(tmp_path):
-    from src.data.lgpr_datamodule import LGPRWindowDataModule
+    from src.learning.lgprnet.datamodule import LGPRWindowDataModule
 
     dm = LGPRWindowDataModule(root=str(PACKED.parents[2] / "grounded_synth"), packed_dir=str(PACKED.parent),
                               routes={"train": [0, 1, 2, 3], "val": [4], "test": [5]},

@@ -1,10 +1,10 @@
-"""ONNX export (ORT vs torch) and the runtime LGPRNet localizer (src/runtime/lgprnet_localizer.py)."""
+"""ONNX export (ORT vs torch) and the runtime LGPRNet localizer (src/runtime/lgpr/lgprnet_localizer.py)."""
 
 import numpy as np
 import pytest
 
-from src.runtime.lgpr_windows_np import WindowGeometry
-from src.runtime.lgprnet_localizer import (
+from src.runtime.lgpr.windows import WindowGeometry
+from src.runtime.lgpr.lgprnet_localizer import (
     LGPRNetLocalizer,
     expected_metadata,
     localize_run,
@@ -34,7 +34,7 @@ def test_runtime_refuses_mismatching_metadata(tiny_onnx, tmp_path):
 
 
 def test_other_model_refused(tmp_path):
-    from src.models.onnx_export import export_onnx
+    from src.learning.onnx_export import export_onnx
 
     module = tiny_module(n_window=5).eval()  # another window size: input (B, 6, 11, 369)
     path = tmp_path / "other.onnx"
@@ -86,7 +86,7 @@ def test_localize_run_is_causal(tiny_onnx):
 
 
 def test_constant_velocity_prior_known_answer():
-    from src.runtime.lgprnet_localizer import _velocity
+    from src.runtime.lgpr.lgprnet_localizer import _velocity
 
     hist = [(t, 1.0 + 2.0 * t, -0.5 * t) for t in np.arange(0.0, 1.0, 0.05)]
     np.testing.assert_allclose(_velocity(hist, 0.25), [2.0, -0.5], atol=1e-9)

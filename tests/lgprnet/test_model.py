@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from src.models.lgprnet import N_LAYERS, LGPRNet
+from src.learning.lgprnet.net import N_LAYERS, LGPRNet
 from tests.lgprnet.conftest import tiny_module
 
 
@@ -70,7 +70,7 @@ def test_pose_loss_ignores_missed_windows():
 
 
 def test_frame_pairing_products_known_answer():
-    from src.models.lgprnet import FramePairing
+    from src.learning.lgprnet.net import FramePairing
 
     x = torch.zeros(1, 3, 4, 2)
     x[0, 0] = 2.0                                  # map frame 0
@@ -94,8 +94,8 @@ def test_pairing_keeps_20_layers():
 def test_hparams_are_plain_for_weights_only_checkpoints():
     from omegaconf import OmegaConf
 
-    from src.models.lgprnet_module import LGPRNetModule
-    from src.runtime.lgpr_windows_np import WindowGeometry
+    from src.learning.lgprnet.module import LGPRNetModule
+    from src.runtime.lgpr.windows import WindowGeometry
 
     module = LGPRNetModule(geometry=OmegaConf.create(WindowGeometry().__dict__), width=0.0625, aux_hidden=8,
                            pairing_shifts=OmegaConf.create([0]))
@@ -103,7 +103,7 @@ def test_hparams_are_plain_for_weights_only_checkpoints():
 
 
 def test_correlation_features_known_answers():
-    from src.models.lgprnet import CorrelationFeatures
+    from src.learning.lgprnet.net import CorrelationFeatures
 
     g = torch.Generator().manual_seed(1)
     target = torch.randn(11, 369, generator=g)
@@ -129,7 +129,7 @@ def test_correlation_features_known_answers():
 
 
 def test_correlation_peak_known_answers():
-    from src.models.lgprnet import CorrelationPeak
+    from src.learning.lgprnet.net import CorrelationPeak
 
     w = torch.arange(9.0)[:, None, None]
     sh = torch.linspace(-2.0, 2.0, 9)[None, :, None]
@@ -145,7 +145,7 @@ def test_correlation_peak_known_answers():
 
 
 def test_lateral_from_the_correlation_peak_without_refinement():
-    from src.models.lgprnet import LGPRNet
+    from src.learning.lgprnet.net import LGPRNet
 
     kw = dict(width=0.0625, aux_hidden=8, corr_shifts=(-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0),
               corr_stretches=(0.95, 1.0, 1.05))
@@ -164,7 +164,7 @@ def test_lateral_from_the_correlation_peak_without_refinement():
 
 
 def test_lateral_peak_model_exports_to_onnx(tmp_path):
-    from src.models.onnx_export import export_onnx
+    from src.learning.onnx_export import export_onnx
     from tests.lgprnet.conftest import TINY
 
     module = tiny_module()

@@ -1,9 +1,9 @@
-"""Window geometry and labels with known answers (thesis 5.6.1-5.6.2; src/runtime/lgpr_windows_np.py)."""
+"""Window geometry and labels with known answers (thesis 5.6.1-5.6.2; src/runtime/lgpr/windows.py)."""
 
 import numpy as np
 import pytest
 
-from src.runtime.lgpr_windows_np import (
+from src.runtime.lgpr.windows import (
     MapTrack,
     WindowGeometry,
     array_to_vehicle,

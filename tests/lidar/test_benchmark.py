@@ -6,9 +6,9 @@ import json
 import lightning as L
 from omegaconf import OmegaConf
 
-from src.data.lidar.datamodule import LidarDataModule
-from src.models.road_segmentation_benchmark import run_benchmark
-from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
+from src.learning.road_segmentation.datamodule import LidarDataModule
+from src.evaluation.road_segmentation import run_benchmark
+from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
 from tests.lidar.conftest import REAL
 
 

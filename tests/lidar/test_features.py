@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from src.runtime.road_features import (
+from src.runtime.maplite.perception.road_features import (
     FEATURE_NAMES,
     expand_one_hot,
     local_variance,
     road_features,
 )
-from src.runtime.road_range_image import azimuth_columns, missing_cells, recover_rings
+from src.data.lidar.range_image import azimuth_columns, missing_cells, recover_rings
 
 
 def _ring_scan(n_lasers=8, n_columns=360, rough=0.0, seed=0):

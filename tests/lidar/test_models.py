@@ -6,7 +6,7 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from src.models.road_svm import LinearRoadSVM, expand, export_skl2onnx, fit_linear_svm
+from src.learning.road_segmentation.svm import LinearRoadSVM, expand, export_skl2onnx, fit_linear_svm
 
 
 def _toy_features(n=3000, seed=0):
@@ -43,8 +43,8 @@ def test_svm_needs_both_classes():
 
 
 def test_svm_onnx_exports_agree(svm, tmp_path):
-    from src.models.onnx_export import export_onnx
-    from src.models.road_segmentation_module import RoadSVMModule
+    from src.learning.onnx_export import export_onnx
+    from src.learning.road_segmentation.module import RoadSVMModule
 
     module = RoadSVMModule()
     module.net.load_state_dict(svm.state_dict())
@@ -61,8 +61,8 @@ def test_svm_onnx_exports_agree(svm, tmp_path):
 
 
 def test_pointnet_exports_with_dynamic_point_count(tmp_path):
-    from src.models.onnx_export import export_onnx
-    from src.models.road_segmentation_module import RoadNetModule
+    from src.learning.onnx_export import export_onnx
+    from src.learning.road_segmentation.module import RoadNetModule
 
     module = RoadNetModule(arch="pointnet", net={"local_widths": [16, 16], "global_widths": [32], "head_widths": [16]})
     inputs, outputs = module.onnx_io_names()
@@ -74,7 +74,7 @@ def test_pointnet_exports_with_dynamic_point_count(tmp_path):
 
 
 def test_pointnet_global_feature_sees_the_whole_scan():
-    from src.models.pointnet_seg import PointNetSeg
+    from src.learning.road_segmentation.pointnet import PointNetSeg
 
     net = PointNetSeg(local_widths=(8,), global_widths=(8,), head_widths=(8,)).eval()
     x = torch.randn(100, 5)
@@ -85,7 +85,7 @@ def test_pointnet_global_feature_sees_the_whole_scan():
 
 
 def test_sparse_unet_forward_backward_on_cpu():
-    from src.models.sparseconv_unet import SparseConvUNet
+    from src.learning.road_segmentation.sparseconv_unet import SparseConvUNet
 
     torch.manual_seed(0)
     net = SparseConvUNet(widths=(4, 8), voxel_size=0.5, extent=(16.0, 16.0, 4.0))
@@ -99,7 +99,7 @@ def test_sparse_unet_forward_backward_on_cpu():
 
 def test_sparse_unet_is_not_onnx_exportable(tmp_path):
     """spconv's convolutions are autograd Functions over C++ kernels that the ONNX tracer cannot record."""
-    from src.models.sparseconv_unet import SparseConvUNet
+    from src.learning.road_segmentation.sparseconv_unet import SparseConvUNet
 
     net = SparseConvUNet(widths=(4, 8), voxel_size=0.5, extent=(16.0, 16.0, 4.0)).eval()
     xyz = torch.rand(500, 3) * 10

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import torch
 
-from src.data.lidar.metrics import Counts
+from src.evaluation.metrics.road_segmentation import Counts
 from src.data.lidar.semantickitti import read_semantickitti
-from src.models.onnx_export import export_onnx
-from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
+from src.learning.onnx_export import export_onnx
+from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
 from src.runtime.onnx_model import ModelMetadataError
-from src.runtime.road_segmenter import RoadSegmenter
+from src.runtime.maplite.perception.road_segmenter import RoadSegmenter
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +19,7 @@ def real_scan(real_dir):
 
 @pytest.fixture(scope="module")
 def svm_module(real_scan):
-    from src.runtime.road_features import road_features
+    from src.runtime.maplite.perception.road_features import road_features
 
     module = RoadSVMModule()
     f = road_features(real_scan.xyz, real_scan.intensity, real_scan.ring, real_scan.returned)
@@ -80,7 +80,7 @@ def test_pointnet_onnx_in_the_runtime(tmp_path, real_scan):
 
 
 def test_skl2onnx_svm_gives_the_same_labels(svm_module, svm_onnx, real_scan, tmp_path):
-    from src.models.road_svm import export_skl2onnx
+    from src.learning.road_segmentation.svm import export_skl2onnx
 
     path = tmp_path / "svm_skl.onnx"
     meta = svm_module.onnx_metadata()

@@ -7,8 +7,8 @@ import sys
 import lightning as L
 import torch
 
-from src.data.lidar.datamodule import LidarDataModule
-from src.models.road_segmentation_module import RoadNetModule, RoadSVMModule
+from src.learning.road_segmentation.datamodule import LidarDataModule
+from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
 from tests.lidar.conftest import ROOT
 
 

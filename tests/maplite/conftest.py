@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
+from src.maps.sd_map import SDEdge, SDMap, SDNode
 
 REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
 

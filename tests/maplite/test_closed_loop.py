@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from src.estimators.se2 import to_frame
-from src.runtime.maplite_stack import MapLiteStack, StackParams
-from src.runtime.mission import STOPPED, WAIT_GOAL
+from src.geometry.se2 import to_frame
+from src.runtime.maplite.stack import MapLiteStack, StackParams
+from src.runtime.maplite.planning.mission import STOPPED, WAIT_GOAL
 from src.sim.maplite.closed_loop import Scenario, SimParams, drive, start_pose_towards
 from src.sim.maplite.sensors import SensorParams
 from src.sim.maplite.world import WorldParams

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from src.runtime.pid import PID
-from src.runtime.pure_pursuit import PurePursuit, lookahead_point, scheduled_lookahead, steering_angle
-from src.runtime.speed_control import (
+from src.runtime.control.pid import PID
+from src.runtime.control.pure_pursuit import PurePursuit, lookahead_point, scheduled_lookahead, steering_angle
+from src.runtime.control.speed_control import (
     DynamicSpeedController,
     SpeedLimits,
     simulate_pure_pursuit,

@@ -5,7 +5,7 @@ import importlib.util
 import numpy as np
 import pytest
 
-from src.estimators.ekf import (
+from src.runtime.ekf import (
     EKF,
     THESIS_PROCESS_NOISE,
     VX,

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from src.runtime.maplite_stack import MapLiteStack, StackParams
+from src.runtime.maplite.stack import MapLiteStack, StackParams
 from tests.maplite.conftest import make_map
 
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from src.estimators.road_distance_map import RoadDistanceMap
-from src.estimators.se2 import between, compose, inverse, to_frame, transform_points
-from src.estimators.topometric_registration import (
+from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
+from src.geometry.se2 import between, compose, inverse, to_frame, transform_points
+from src.runtime.maplite.localization.registration import (
     RegistrationParams,
     TopometricRegistration,
     scan_neg_log_likelihood,
@@ -113,7 +113,7 @@ def test_se2_round_trip():
 
 
 def test_cost_table_matches_exact_likelihood():
-    from src.estimators.topometric_registration import _scan_cost_fast
+    from src.runtime.maplite.localization.registration import _scan_cost_fast
 
     rng = np.random.default_rng(0)
     d = rng.uniform(0, 8, (5, 300)).astype(np.float32)

@@ -8,8 +8,8 @@ recover the true pose; a straight featureless road (or a periodic, ambiguous one
 import numpy as np
 import pytest
 
-from src.estimators.road_distance_map import RoadDistanceMap
-from src.estimators.topometric_registration import RegistrationParams, TopometricRegistration
+from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
+from src.runtime.maplite.localization.registration import RegistrationParams, TopometricRegistration
 from tests.maplite.conftest import make_map
 from tests.maplite.test_registration import scan_at
 

@@ -5,8 +5,8 @@ node stations follow the passes in order, and the local planners only see the cu
 import numpy as np
 import pytest
 
-from src.runtime.maplite_stack import ROUTE_AHEAD_M, ROUTE_BEHIND_M, MapLiteStack, StackParams
-from src.runtime.route_planner import RoadGraph
+from src.runtime.maplite.stack import ROUTE_AHEAD_M, ROUTE_BEHIND_M, MapLiteStack, StackParams
+from src.runtime.maplite.planning.route_planner import RoadGraph
 from src.sim.maplite.closed_loop import Scenario, drive
 from src.sim.maplite.sensors import SensorParams
 from src.sim.maplite.world import WorldParams

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from src.runtime.mission import (
+from src.runtime.maplite.planning.mission import (
     ARRIVED,
     DRIVE,
     INTERSECTION,
@@ -12,7 +12,7 @@ from src.runtime.mission import (
     MissionFSM,
     manoeuvre,
 )
-from src.runtime.route_planner import (
+from src.runtime.maplite.planning.route_planner import (
     FastReplanner,
     RoadGraph,
     RouteError,

@@ -5,8 +5,8 @@ import bz2
 import numpy as np
 import pytest
 
-from src.data.maps import MapFormatError, read_osm
-from src.data.maps.osm_reader import parse_maxspeed, way_attributes
+from src.maps import MapFormatError, read_osm
+from src.maps.osm_reader import parse_maxspeed, way_attributes
 from tests.maplite.conftest import REAL
 
 # A T junction: a two-way main road (3 nodes) and a one-way side road joining at its middle node.

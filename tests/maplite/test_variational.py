@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from src.runtime.variational_planner import (
+from src.runtime.maplite.planning.variational_planner import (
     RoadGrid,
     VariationalParams,
     VariationalPlanner,

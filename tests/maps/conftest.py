@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.data.maps.hd_map import HDLane
+from src.maps.hd_map import HDLane
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
@@ -28,7 +28,7 @@ def need(path: Path) -> Path:
 @pytest.fixture(scope="session")
 def hd_maps():
     """name -> HDMap of every real HD map (loaded once per session)."""
-    from src.data.maps.hd_loader import load_hd_map
+    from src.maps.hd_loader import load_hd_map
 
     return {p.stem: load_hd_map(need(p)) for p in HD_FILES}
 

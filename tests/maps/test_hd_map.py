@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_map import HDLane, HDMap, polygon_centroid
-from src.data.maps.hd_structure import assemble_hd_map
+from src.maps.errors import MapFormatError
+from src.maps.hd_map import HDLane, HDMap, polygon_centroid
+from src.maps.hd_structure import assemble_hd_map
 from tests.maps.conftest import straight_lane
 
 

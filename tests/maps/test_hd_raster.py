@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from src.data.maps.hd_raster import (
+from src.maps.hd_raster import (
     INTERSECTION,
     LANE_LINE,
     ROAD,
@@ -14,7 +14,7 @@ from src.data.maps.hd_raster import (
     rasterize_road_mask,
     world_to_pixel,
 )
-from src.data.maps.hd_structure import assemble_hd_map
+from src.maps.hd_structure import assemble_hd_map
 
 
 def test_grid_convention():

@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from src.data.maps.hd_map import HDMap
+from src.maps.hd_map import HDMap
 from src.geometry.utm import lonlat_to_utm
 from tests.maps.conftest import ANGLET, KARLSRUHE, STARNBERG, need
 
@@ -156,7 +156,7 @@ def test_commonroad_boundary_kinds_follow_markings_and_neighbours(hd_maps):
 
 
 def test_commonroad_literal_reading_keeps_unmarked_boundaries_virtual():
-    from src.data.maps.commonroad_reader import read_commonroad
+    from src.maps.commonroad_reader import read_commonroad
 
     hd = read_commonroad(need(STARNBERG), unmarked_shared_boundary="virtual")
     for ln in hd.lanes.values():
@@ -169,7 +169,7 @@ def test_commonroad_literal_reading_keeps_unmarked_boundaries_virtual():
 
 def test_commonroad_geotransformation_is_applied(tmp_path):
     """A scenario with a proj-string geo-reference: file x, y + translation are UTM 32N metres."""
-    from src.data.maps.commonroad_reader import read_commonroad
+    from src.maps.commonroad_reader import read_commonroad
 
     tx, ty = 500000.0, 5400000.0
     lane = """<lanelet id="1"><leftBound><point><x>0</x><y>2</y></point><point><x>10</x><y>2</y></point></leftBound>
@@ -188,7 +188,7 @@ def test_commonroad_geotransformation_is_applied(tmp_path):
 
 
 def test_lanelet2_given_origin_moves_the_frame(hd_maps):
-    from src.data.maps.lanelet2_reader import read_lanelet2
+    from src.maps.lanelet2_reader import read_lanelet2
 
     base = hd_maps["lanelet2_karlsruhe_mapping_example"]
     moved = read_lanelet2(need(KARLSRUHE), origin_latlon=(49.0, 8.42))
@@ -201,12 +201,12 @@ def test_lanelet2_given_origin_moves_the_frame(hd_maps):
 
 
 def test_package_exports():
-    from src.data import maps
-    from src.data.maps.hd_loader import load_hd_map
-    from src.data.maps.hd_raster import rasterize_labels
+    from src import maps
+    from src.maps.hd_loader import load_hd_map
+    from src.maps.hd_raster import rasterize_labels
 
     assert maps.load_hd_map is load_hd_map and maps.rasterize_labels is rasterize_labels
-    from src.data.maps import commonroad_reader
+    from src.maps import commonroad_reader
     assert len(commonroad_reader.load_hd_map(need(KARLSRUHE)).lanes) == 388   # dispatches by content
     for name in maps.__all__:
         assert getattr(maps, name) is not None

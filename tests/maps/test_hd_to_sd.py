@@ -4,9 +4,9 @@
 import numpy as np
 import pytest
 
-from src.data.maps.hd_structure import assemble_hd_map
-from src.data.maps.hd_to_sd import DisplacementField, derive_sd_map, sd_error_field
-from src.data.maps.sd_map import SDMap
+from src.maps.hd_structure import assemble_hd_map
+from src.maps.hd_to_sd import DisplacementField, derive_sd_map, sd_error_field
+from src.maps.sd_map import SDMap
 
 NAMES = ["lanelet2_karlsruhe_mapping_example", "FRA_Anglet-1_1_T-1", "DEU_A9-3_1_T-1", "DEU_Starnberg-1_1_T-1"]
 # name: (SD nodes, SD edges, connected components)
@@ -129,8 +129,8 @@ def test_displacement_field_correlation_length():
 
 
 def test_derived_sd_maps_are_usable_by_the_stack(hd_maps):
-    from src.estimators.road_distance_map import RoadDistanceMap
-    from src.runtime.route_planner import RoadGraph
+    from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
+    from src.runtime.maplite.planning.route_planner import RoadGraph
 
     sd = derive_sd_map(hd_maps["FRA_Anglet-1_1_T-1"], perturb_m=5.0)
     dm = RoadDistanceMap(sd)

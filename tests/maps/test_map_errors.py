@@ -4,8 +4,8 @@ import re
 
 import pytest
 
-from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_loader import load_hd_map
+from src.maps.errors import MapFormatError
+from src.maps.hd_loader import load_hd_map
 from tests.maps.conftest import ANGLET, KARLSRUHE, SD_DIR, need
 
 LANELET = """<lanelet id="{id}">
@@ -96,7 +96,7 @@ def test_commonroad_dangling_reference(tmp_path):
 
 
 def test_commonroad_reader_rejects_other_roots(tmp_path):
-    from src.data.maps.commonroad_reader import read_commonroad
+    from src.maps.commonroad_reader import read_commonroad
 
     with pytest.raises(MapFormatError, match=r"root element <osm>; expected <commonRoad>"):
         read_commonroad(need(KARLSRUHE))
@@ -107,7 +107,7 @@ def test_commonroad_reader_rejects_other_roots(tmp_path):
 
 def test_osm_map_spanning_two_utm_zones_is_refused(tmp_path):
     """A road from 8.0 E to 20.0 E cannot be one UTM zone's metres: clear error naming the file."""
-    from src.data.maps.osm_reader import read_osm
+    from src.maps.osm_reader import read_osm
 
     p = tmp_path / "wide.osm"
     p.write_text("<?xml version='1.0'?>\n<osm version='0.6'>"

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from src.data.maps.osm_reader import read_osm
+from src.maps.osm_reader import read_osm
 from tests.maps.conftest import SD_DIR, need
 
 # file: (nodes, edges, component sizes in nodes, edges of the largest component, one-way edges, epsg)

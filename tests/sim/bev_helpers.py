@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from src.data.maps.hd_map import LANE_LINE, ROAD_BORDER, HDLane
-from src.data.maps.hd_structure import assemble_hd_map
+from src.maps.hd_map import LANE_LINE, ROAD_BORDER, HDLane
+from src.maps.hd_structure import assemble_hd_map
 from src.sim.bev.cameras import CameraParams
 from src.sim.bev.drive import DriveParams
 from src.sim.bev.lidar import LidarParams

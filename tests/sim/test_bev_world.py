@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from src.data.bev.frames import read_bev_dataset
-from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_raster import LabelRasterizer, grid_coordinates
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.runtime.bev_projection import BevGridSpec, CameraModel
+from src.maps.errors import MapFormatError
+from src.maps.hd_raster import LabelRasterizer, grid_coordinates
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.bev.projection import BevGridSpec, CameraModel
 from src.sim.bev.cameras import make_cameras, pixel_rays
 from src.sim.bev.drive import plan_drives
 from src.sim.bev.layout import assume_markings

@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_loader import load_hd_map
-from src.data.maps.osm_reader import read_osm
-from src.data.maps.sd_map import SDEdge, SDMap, SDNode
-from src.estimators.hdmap_model import TYPES
-from src.estimators.hdmap_prior import OPTIONAL_TYPES, MapLitePrior
+from src.maps.errors import MapFormatError
+from src.maps.hd_loader import load_hd_map
+from src.maps.osm_reader import read_osm
+from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.runtime.maplite2.hdmap.model import TYPES
+from src.runtime.maplite2.hdmap.prior import OPTIONAL_TYPES, MapLitePrior
 from src.sim.bev.osm_hd_maps import (
     SynthParams,
     _params,

@@ -60,7 +60,7 @@ def read_scan_pcd(path: str | Path, label_path: str | Path | None = None) -> Sca
     if "ring" in data:
         ring = data["ring"].astype(np.int16)
     else:
-        from src.runtime.road_range_image import recover_rings
+        from src.data.lidar.range_image import recover_rings
 
         ring = recover_rings(xyz)
     label = (road_labels(read_label_file(label_path, len(xyz))) if label_path is not None

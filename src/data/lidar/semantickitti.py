@@ -3,7 +3,7 @@
 Road = SemanticKITTI {40 road, 44 parking, 60 lane-marking}; every other class is not road
 (sidewalk 48, terrain 72, vegetation 70, cars, buildings, ...), 0 unlabelled and 1 outlier are
 unknown and not scored. KITTI scans have no laser id and drop non-returns; both are recovered
-from the point angles (``src.runtime.road_range_image``): the missing cells of the 64 x 2048
+from the point angles (``src.data.lidar.range_image``): the missing cells of the 64 x 2048
 range image are appended as non-returns (zeros, unknown label), as our HDL-64 world writes them.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 from src.data.lidar.errors import LidarFormatError
 from src.data.lidar.labels import read_label_file
 from src.data.lidar.scan import Scan, check_points, road_labels
-from src.runtime.road_range_image import azimuth_columns, missing_cells, recover_rings
+from src.data.lidar.range_image import azimuth_columns, missing_cells, recover_rings
 
 
 def read_bin(path: str | Path) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 Pinhole cameras (OpenCV frame: x right, y down, z forward) around the car, pitched slightly down;
 each pixel's ray is cast into the same scene as the lidars, so colour painted onto lidar points
-through ``src.runtime.bev_projection`` shows the real parallax and occlusion effects (a lidar point
+through ``src.runtime.maplite2.bev.projection`` shows the real parallax and occlusion effects (a lidar point
 hidden from a camera by a parked car gets the car's colour). Shading: ambient + sun (Lambert) on
 the hit surface's normal, per-camera exposure, pixel noise; misses are sky.
 """

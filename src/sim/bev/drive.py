@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.data.maps.hd_map import HDMap
-from src.data.maps.sd_map import resample_polyline
+from src.maps.hd_map import HDMap
+from src.maps.sd_map import resample_polyline
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from src.data.maps.hd_map import LANE_LINE, VIRTUAL, HDMap
-from src.data.maps.sd_map import resample_polyline
+from src.maps.hd_map import LANE_LINE, VIRTUAL, HDMap
+from src.maps.sd_map import resample_polyline
 
 
 @dataclass(frozen=True)

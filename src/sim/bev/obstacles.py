@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.data.maps.sd_map import resample_polyline
+from src.maps.sd_map import resample_polyline
 from src.sim.bev.layout import MapLayout
 
 CAR, BUILDING, TRUNK, CROWN, POLE, BUSH = range(6)

@@ -2,7 +2,7 @@
 
 The BEV world (src.sim.bev.world; thesis 4.3.2, 4.4.1) renders frames from real HD maps only, and
 of its two training maps only one has intersections. This module turns real SD road networks
-(OSM extracts, src.data.maps.osm_reader) into Lanelet2 HD maps with the machinery of thesis
+(OSM extracts, src.maps.osm_reader) into Lanelet2 HD maps with the machinery of thesis
 4.3.1 / 4.3.3, so the world can render many more junctions:
 
 1. crop: square windows of ``crop_m`` around the extract's densest intersection clusters (greedy,
@@ -14,8 +14,8 @@ of its two training maps only one has intersections. This module turns real SD r
    probability, drawn per OSM way id, so a map also has lane lines between lanes of one direction
    (painted dashed by the world, src.sim.bev.layout) as the real maps do;
 2. model: the SD-relative HD map model M_HD = {M_SD, Theta} of the crop (thesis 4.3.1,
-   src.estimators.hdmap_model) with the MapLite prior's means and variances (thesis 4.3.3,
-   src.estimators.hdmap_prior; fitted on the BEV world's train maps only, so nothing of the
+   src.runtime.maplite2.hdmap.model) with the MapLite prior's means and variances (thesis 4.3.3,
+   src.runtime.maplite2.hdmap.prior; fitted on the BEV world's train maps only, so nothing of the
    val / held-out maps leaks in);
 3. Theta: mean + ``sigma_scale`` x prior sigma x a smooth deviation. Along each SD edge the knot
    deviations are a first-order autoregression over arc length (correlation exp(-ds / corr_m));
@@ -27,12 +27,12 @@ of its two training maps only one has intersections. This module turns real SD r
    +-port_a_max_rad, ``port_r`` / ``port_l`` to [0.5, 1.5] x their mean); optionally
    (``clear_ports``, off by default) each port distance is then raised until the port lies clear of
    the other arms (bigger junctions, closer to the CommonRoad maps' convention);
-4. export: src.runtime.hdmap_lanelet2.export_lanelet2 writes ``<root>/<name>.osm``, which
-   src.data.maps.hd_loader reads like any other HD map (lanes, borders, intersections), and a
+4. export: src.runtime.maplite2.hdmap.lanelet2_export.export_lanelet2 writes ``<root>/<name>.osm``, which
+   src.maps.hd_loader reads like any other HD map (lanes, borders, intersections), and a
    ``manifest.json`` lists every map (source, window, seed, counts, export warnings). Two kinds
    of intersection lanelets are then removed from the file (ours): those lanelet2 still turns
    around on load (bounds that cross; they have no routing links anyway) and tight turns whose
-   centreline crosses the end of a road lane of another arm: src.data.maps.hd_structure would
+   centreline crosses the end of a road lane of another arm: src.maps.hd_structure would
    make that whole road lane an intersection lane (its crossing rule), labelling tens of metres
    of road as junction. A removed turn is one manoeuvre fewer; every arm stays connected.
 
@@ -51,15 +51,15 @@ from pathlib import Path
 
 import numpy as np
 
-from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_structure import (
+from src.maps.errors import MapFormatError
+from src.maps.hd_structure import (
     segments_cross,  # the crossing rule the HD structure applies
 )
-from src.data.maps.osm_reader import DRIVABLE, merge_joints, read_osm
-from src.data.maps.sd_map import SDMap, SDNode, resample_polyline
-from src.estimators.hdmap_fit import PORT_MAX_FRAC
-from src.estimators.hdmap_model import HDMapModel
-from src.estimators.hdmap_prior import MapLitePrior
+from src.maps.osm_reader import DRIVABLE, merge_joints, read_osm
+from src.maps.sd_map import SDMap, SDNode, resample_polyline
+from src.runtime.maplite2.hdmap.fit import PORT_MAX_FRAC
+from src.runtime.maplite2.hdmap.model import HDMapModel
+from src.runtime.maplite2.hdmap.prior import MapLitePrior
 
 MANIFEST = "manifest.json"
 FORMAT, VERSION = "bev_osm_hd_maps", 1
@@ -307,8 +307,8 @@ def _drop_lanelets(path: Path, ids: set[int]) -> None:
 
 def synthesise_source(name: str, path, prior: MapLitePrior, out_dir: Path, p: SynthParams, seed: int) -> list[dict]:
     """All windows of one OSM extract as Lanelet2 maps ``<out_dir>/<name>_<k>.osm``; their manifest entries."""
-    from src.data.maps.hd_loader import load_hd_map
-    from src.runtime.hdmap_lanelet2 import export_lanelet2
+    from src.maps.hd_loader import load_hd_map
+    from src.runtime.maplite2.hdmap.lanelet2_export import export_lanelet2
 
     sd_full = read_osm(path, highways=frozenset(p.highways))
     windows = choose_windows(sd_full, p)

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from src.data.maps.hd_map import HDMap
-from src.data.maps.sd_map import resample_polyline
+from src.maps.hd_map import HDMap
+from src.maps.sd_map import resample_polyline
 from src.sim.bev import materials as M
 from src.sim.bev.layout import MapLayout, build_layout, distance_to, fill_polygons
 from src.sim.bev.noise import Elevation, fractal_noise, value_noise

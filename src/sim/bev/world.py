@@ -2,10 +2,10 @@
 
 For every map of the split lists: build the scene (scene.py), plan drives through its
 intersections (drive.py), and along each drive scan the four lidars and render the six cameras
-every ``scan_period_s``; the real runtime projection (src.runtime.bev_projection.BevAccumulator)
+every ``scan_period_s``; the real runtime projection (src.runtime.maplite2.bev.projection.BevAccumulator)
 paints each scan once and grids the last ``accumulate_s`` of scans at every frame pose. Each frame
 gets the SDT channel from the map's derived, OSM-like perturbed SD map (sdt.py) and labels from
-the HD map (src.data.maps.hd_raster, one polygon per fill), 255 where the BEV has no lidar data. Written through
+the HD map (src.maps.hd_raster, one polygon per fill), 255 where the BEV has no lidar data. Written through
 src.data.bev.frames.BevDatasetWriter; a complete dataset made with the same generator settings is
 not rewritten.
 """
@@ -27,12 +27,12 @@ from src.data.bev.frames import (
     MANIFEST,
     BevDatasetWriter,
 )
-from src.data.maps.errors import MapFormatError
-from src.data.maps.hd_loader import load_hd_map
-from src.data.maps.hd_map import HDMap
-from src.data.maps.hd_raster import LabelRasterizer
-from src.data.maps.hd_to_sd import derive_sd_map
-from src.runtime.bev_projection import BevAccumulator, BevGridSpec, CameraModel
+from src.maps.errors import MapFormatError
+from src.maps.hd_loader import load_hd_map
+from src.maps.hd_map import HDMap
+from src.maps.hd_raster import LabelRasterizer
+from src.maps.hd_to_sd import derive_sd_map
+from src.runtime.maplite2.bev.projection import BevAccumulator, BevGridSpec, CameraModel
 from src.sim.bev.cameras import CameraParams, CameraRig
 from src.sim.bev.drive import DriveParams, frame_indices, plan_drives
 from src.sim.bev.layout import assume_markings
@@ -71,7 +71,7 @@ def _tuples(v):
 
 
 def load_map(path: str | Path, name: str = "") -> HDMap:
-    """Lanelet2 or CommonRoad HD map (src.data.maps.hd_loader); any failure is a MapFormatError naming the file."""
+    """Lanelet2 or CommonRoad HD map (src.maps.hd_loader); any failure is a MapFormatError naming the file."""
     path = Path(path)
     try:
         return load_hd_map(path, name=name)

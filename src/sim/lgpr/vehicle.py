@@ -18,7 +18,7 @@ body roll and pitch from the accelerations plus suspension vibration and heave.
   (INS with magnetometer: absolute yaw, 5.4.3) with a small slow heading error;
 - odom.csv: a simple dead-reckoned estimate relative to the start frame (encoder speed, gyro yaw
   rate blended with the IMU heading by a complementary filter). The real EKF is in
-  ``src.estimators``; this is only the convenience file of 6.4.2.
+  ``src.runtime.ekf``; this is only the convenience file of 6.4.2.
 Terrain is flat: roll and pitch are body motion relative to the road.
 """
 

@@ -19,16 +19,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from src.data.maps.sd_map import SDMap, resample_polyline
-from src.estimators.road_distance_map import RoadDistanceMap
-from src.estimators.se2 import between, compose, inverse, to_frame, transform_points
+from src.maps.sd_map import SDMap, resample_polyline
+from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
+from src.geometry.se2 import between, compose, inverse, to_frame, transform_points
 from src.geometry.angles import angle_diff
-from src.runtime.maplite_stack import MapLiteStack, StackParams
-from src.runtime.mission import ARRIVED
-from src.runtime.pid import PID
-from src.runtime.pure_pursuit import PurePursuit
-from src.runtime.route_planner import RoadGraph, RouteError
-from src.runtime.speed_control import DynamicSpeedController, speed_law
+from src.runtime.maplite.stack import MapLiteStack, StackParams
+from src.runtime.maplite.planning.mission import ARRIVED
+from src.runtime.control.pid import PID
+from src.runtime.control.pure_pursuit import PurePursuit
+from src.runtime.maplite.planning.route_planner import RoadGraph, RouteError
+from src.runtime.control.speed_control import DynamicSpeedController, speed_law
 from src.sim.maplite.sensors import Lidar, Odometer, SensorParams, gps_fix
 from src.sim.maplite.vehicle import Vehicle, VehicleParams
 from src.sim.maplite.world import TrueRoads, WorldParams

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.estimators.se2 import transform_points
+from src.geometry.se2 import transform_points
 from src.sim.maplite.world import TrueRoads
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from src.data.maps.sd_map import SDMap, resample_polyline
+from src.maps.sd_map import SDMap, resample_polyline
 
 
 @dataclass

@@ -1,1 +1,0 @@
-"""numpy/scipy estimators (SPEC section 6). Never imports torch, lightning, hydra or wandb."""

@@ -1,1 +1,0 @@
-"""torch nn.Modules, LightningModules and ONNX export (SPEC section 5)."""

@@ -1,0 +1,247 @@
+"""LGPRNet localizer on the car: ONNX model + LGPR map -> vehicle poses (thesis 5.6, 6.3.1).
+
+``LGPRNetLocalizer`` loads an exported LGPRNet (``src.runtime.onnx_model.OnnxModel``), refusing a
+file whose metadata (model, input shape, window size and length, label ranges, normalisation)
+does not match its ``WindowGeometry``, and refuses a map shorter than one window. For a live
+target frame and a coarse vehicle pose (GPS or the previous estimate, 5.6.1) it builds the
+window of N_W map frames around the coarse pose, runs the network and decodes the
+window-relative output into a world pose of the vehicle (rear axle), with the in-window
+probability. Bad input (wrong frame shape, non-finite values, a coarse pose off the map or a
+window past its end) and a low in-window probability give a ``Fix`` with ``ok=False`` and the
+reason: "no fix", never a wrong pose and never an exception.
+
+Acquisition (``search_m`` > 0, used whenever the prior is the unit's GPS): one window covers
+only +-length/2 along the track, less than the GPS error can be (``sensors.lgpr_gps_error_max_m``
+2 m, 5.4.2), so windows are centred at the coarse pose and at steps of half a window length up
+to ``search_m`` either side, run as one batch, and the one with the highest in-window
+probability gives the fix (beyond the thesis: the use 5.6.2's future-work output is meant for).
+
+Window phases (``phases`` > 1, ours): each window is also built with its frames moved along the
+track by k / ``phases`` of the frame spacing (length / (N_W - 1), 0.44 m at the default), run in
+the same batch, and the most probable window gives the fix. Why: the synthetic ground decorrelates
+within a fraction of the 0.44 m frame spacing, so a target halfway between two window frames has
+no frame that sees its ground; on held-out windows its lateral error is then 2-3x that of a
+target on a frame (0.05-0.08 m against 0.02-0.03 m mean; longitudinal 0.16-0.23 m against
+0.06-0.09 m). Finer lateral shifts in the network do not cure this (uniform windows: 0.031
+against 0.032 m); a second window half a spacing over puts a frame within a quarter spacing of
+every target, and the in-window probability, which rises with the best correlation, picks it
+(held-out windows, tracking-sized prior errors: clear lateral mean 0.026 to 0.021 m, RMSE 0.039
+to 0.026 m). Cost: one more window per phase in the batch (``experiments/bench_lgprnet.py``).
+
+``localize_run`` runs it causally along a packed target run (each estimate uses only frames up
+to its time, 6.3.1), with the tracking policy of the correlation localizer's run
+(``src.runtime.lgpr.correlation.localize_run``): the prior is the last fix moved by a
+constant-velocity model (a line through the fixes of the last ``velocity_window_s``), searched
+over ``acquire_m`` when the frame before had no fix; after ``lost_after_s`` without a fix, and
+at the start, it is the LGPR unit's own GPS (``lgpr_utm_x, lgpr_utm_y, lgpr_yaw``), searched
+over ``acquire_m``. While tracking, a fix farther than ``gate_m`` (along, lateral) from the
+prediction is "no fix" (an innovation gate: the correlation localizer's tracking search cannot
+leave its +-0.25 m region either); a wrong track then ends by ``lost_after_s`` and GPS
+re-acquisition. A fix found by a search (the frame before had none) outside that gate starts a
+new track: the velocity forgets the old fixes (else one false fix, e.g. a target before the map
+start, and the next right one make a velocity of metres per frame that leads the prior away).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from src.runtime.lgpr.windows import (
+    ARRAY_OFFSET_M,
+    FRAME_SHAPE,
+    MapTrack,
+    WindowGeometry,
+    array_to_vehicle,
+    build_inputs,
+    decode_poses,
+    vehicle_to_array,
+)
+from src.runtime.onnx_model import OnnxModel
+
+MODEL_NAME = "lgprnet"
+FORMAT_VERSION = 1
+
+
+def expected_metadata(geom: WindowGeometry) -> dict:
+    """The ONNX metadata a model must carry to run with ``geom`` (written by LGPRNetModule.onnx_metadata)."""
+    return {"model": MODEL_NAME, "format_version": FORMAT_VERSION, "input_shape": [geom.n_frames, *FRAME_SHAPE],
+            "window_frames": geom.n_window, "window_length_m": geom.length_m, "array_width_m": geom.array_width_m,
+            "rot_range_rad": geom.rot_range_rad, "normalisation": {"scale": geom.input_scale, "offset": 0.0}}
+
+
+@dataclass(frozen=True)
+class Fix:
+    """One localizer result: ``pose`` (x, y, yaw) of the vehicle when ``ok``, else None and ``reason``."""
+
+    ok: bool
+    pose: np.ndarray | None
+    probability: float
+    reason: str = ""
+    window_s: tuple[float, float] | None = None  # arc length of the first and last frame of the window used
+
+
+def _no_fix(reason: str, probability: float = 0.0) -> Fix:
+    return Fix(False, None, float(probability), reason)
+
+
+class LGPRNetLocalizer:
+    """See module docstring.
+
+    Args:
+        model_path: exported LGPRNet ONNX file.
+        map_frames: (N, 11, 369) LGPR map frames (int8 GMR as packed, or float counts).
+        map_poses: (N, 3) vehicle poses (x, y, yaw) of the map frames (rear axle, UTM).
+        geometry: window constants the model must have been trained with.
+        min_probability: in-window probability below which the result is "no fix".
+        max_offset_m: coarse poses farther than this from the map track are "no fix".
+        phases: windows per coarse window, moved by k / phases of the frame spacing (module docstring).
+    """
+
+    def __init__(self, model_path: str | Path, map_frames: np.ndarray, map_poses: np.ndarray,
+                 geometry: WindowGeometry | None = None, min_probability: float = 0.5, max_offset_m: float = 2.0,
+                 array_offset_m: float = ARRAY_OFFSET_M, threads: int = 1, phases: int = 1):
+        if int(phases) != phases or phases < 1:
+            raise ValueError(f"phases: {phases!r}, expected an integer >= 1")
+        self.phases = int(phases)
+        self.geom = geometry or WindowGeometry()
+        self.model = OnnxModel(model_path, expected=expected_metadata(self.geom), threads=threads)
+        self.track = MapTrack(map_frames, vehicle_to_array(map_poses, array_offset_m))
+        if self.track.length < self.geom.length_m:
+            raise ValueError(f"map: {self.track.length:.2f} m long, shorter than one {self.geom.length_m} m window")
+        self.min_probability, self.max_offset_m, self.array_offset_m = min_probability, max_offset_m, array_offset_m
+        self._x = np.empty((1, self.geom.n_frames, *FRAME_SHAPE), dtype=np.float32)
+
+    @classmethod
+    def from_packed(cls, model_path: str | Path, packed_map_dir: str | Path, **kwargs) -> LGPRNetLocalizer:
+        """A localizer on a packed GROUNDED run (``src.data.grounded.packer``) as the map."""
+        from src.data.grounded.packer import open_packed
+
+        run = open_packed(packed_map_dir)
+        p = run.poses
+        return cls(model_path, run.frames("gmr"), np.stack([p["x"], p["y"], p["yaw"]], -1), **kwargs)
+
+    def window(self, coarse_pose, search_m: float = 0.0) -> tuple[np.ndarray | None, str]:
+        """Window indices (K, N_W) around a coarse vehicle pose (K = ``phases`` unless ``search_m`` > 0:
+        then the windows centred every half window length within +-``search_m``, each in every
+        phase), each moved inward where it would run off the map, or (None, reason) for a coarse
+        pose more than half a window beyond either end."""
+        coarse = np.asarray(coarse_pose, dtype=float)
+        if coarse.shape != (3,) or not np.isfinite(coarse).all():
+            return None, f"coarse pose {coarse.shape} not a finite (x, y, yaw)"
+        s, d, _ = self.track.project(vehicle_to_array(coarse, self.array_offset_m)[None, :2])
+        if abs(d[0]) > self.max_offset_m:
+            return None, f"coarse pose {abs(d[0]):.1f} m from the map track (max {self.max_offset_m} m)"
+        half = 0.5 * self.geom.length_m
+        if not -half <= s[0] <= self.track.length + half:
+            return None, f"coarse pose {s[0]:.1f} m along a {self.track.length:.1f} m map: past the end of the map"
+        n = int(np.ceil(max(float(search_m), 0.0) / half))
+        offsets = np.linspace(-n, n, 2 * n + 1) * min(half, float(search_m) / max(n, 1))
+        if self.phases > 1:  # phase k of p moves the frames k/p of a spacing (k > p/2: backwards)
+            k = np.arange(self.phases)
+            spacing = self.geom.length_m / max(self.geom.n_window - 1, 1)
+            phase = np.where(k <= self.phases // 2, k, k - self.phases) * spacing / self.phases
+            offsets = (offsets[:, None] + phase[None, :]).ravel()
+        # near a map end the window is moved inward (the target may lie anywhere in it), not dropped
+        centres = np.unique(np.clip(s[0] + offsets, half, max(half, self.track.length - half)).round(3))
+        idx, valid = self.track.window_indices(centres, self.geom)
+        if not valid.any():
+            return None, "window runs past the end of the map"
+        return idx[valid], ""
+
+    def localize(self, target_frame: np.ndarray, coarse_pose, search_m: float = 0.0) -> Fix:
+        """Vehicle pose of one target frame given a coarse vehicle pose; "no fix" on bad input.
+        ``search_m`` > 0: acquisition over windows within +-search_m along the track (module doc)."""
+        frame = np.asarray(target_frame)
+        if frame.shape != FRAME_SHAPE:
+            return _no_fix(f"target frame shape {frame.shape}, expected {FRAME_SHAPE}")
+        if not np.issubdtype(frame.dtype, np.number) or not np.isfinite(frame).all():
+            return _no_fix("target frame has non-finite values")
+        idx, reason = self.window(coarse_pose, search_m)
+        if idx is None:
+            return _no_fix(reason)
+        x = self._x if len(idx) == 1 else np.empty((len(idx), *self._x.shape[1:]), dtype=np.float32)
+        build_inputs(self.track, idx, np.broadcast_to(frame, (len(idx), *FRAME_SHAPE)), self.geom, out=x)
+        pose, prob = self.model(x)
+        prob = np.ravel(prob)
+        if not np.isfinite(pose).all() or not np.isfinite(prob).all():
+            return _no_fix("model output not finite")
+        best = int(np.argmax(prob))
+        p = float(prob[best])
+        if p < self.min_probability:
+            return _no_fix(f"in-window probability {p:.2f} < {self.min_probability}", p)
+        array_pose = decode_poses(self.track, idx[best:best + 1], pose[best:best + 1], self.geom)[0]
+        s_win = (float(self.track.s[idx[best, 0]]), float(self.track.s[idx[best, -1]]))
+        return Fix(True, array_to_vehicle(array_pose, self.array_offset_m), p, window_s=s_win)
+
+
+def _velocity(hist: list[tuple[float, float, float]], window_s: float) -> np.ndarray:
+    """Planar velocity (2,): least-squares slope of the (t, x, y) fixes of the last ``window_s``
+    (dropped from ``hist`` when older); zero with fewer than two fixes or no time span."""
+    while hist and hist[-1][0] - hist[0][0] > window_s:
+        hist.pop(0)
+    h = np.asarray(hist, dtype=float).reshape(-1, 3)
+    if len(h) < 2 or np.ptp(h[:, 0]) <= 0:
+        return np.zeros(2)
+    return np.polyfit(h[:, 0] - h[-1, 0], h[:, 1:], 1)[0]
+
+
+def _outside(pose: np.ndarray, prediction: np.ndarray, gate_m: tuple[float, float]) -> bool:
+    """Whether ``pose`` lies outside the (along, lateral) gate about ``prediction`` (x, y, yaw)."""
+    c, s_ = np.cos(prediction[2]), np.sin(prediction[2])
+    dx, dy = pose[0] - prediction[0], pose[1] - prediction[1]
+    return bool(abs(c * dx + s_ * dy) > gate_m[0] or abs(-s_ * dx + c * dy) > gate_m[1])
+
+
+def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, every: int = 1,
+                 acquire_m: float = 0.0, lost_after_s: float = 0.5, velocity_window_s: float = 0.25,
+                 gate_m: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """Run ``localizer`` causally along a packed target run (6.3.1; policy in the module docstring).
+
+    Returns arrays per localized frame: ``frame_id``, ``timestamp``, ``estimate`` (N, 3) vehicle
+    poses (NaN where no fix), ``ok``, ``probability``, ``prior`` (N, 3) the coarse pose used (on a
+    "no fix" frame: what a consumer coasts on), ``source`` ('track' or 'gps'), ``window_s`` (N, 2)
+    arc lengths of the first and last frame of the window of each fix (NaN without one), and
+    ``truth`` (N, 3) the packed ground truth (for evaluation only; never used to localize).
+    """
+    from src.data.grounded.packer import open_packed
+
+    run = open_packed(packed_target_dir)
+    p = run.poses
+    frames = run.frames("gmr")
+    t_all = np.asarray(p["timestamp"], dtype=float)
+    gps = array_to_vehicle(np.stack([p["lgpr_utm_x"], p["lgpr_utm_y"], p["lgpr_yaw"]], -1), localizer.array_offset_m)
+    rows = np.arange(0, len(run), max(int(every), 1))
+    est = np.full((len(rows), 3), np.nan)
+    prior = np.empty((len(rows), 3))
+    ok = np.zeros(len(rows), dtype=bool)
+    prob = np.zeros(len(rows))
+    window_s = np.full((len(rows), 2), np.nan)
+    source = np.empty(len(rows), dtype=object)
+    hist: list[tuple[float, float, float]] = []
+    last_t, last_pose, prev_ok = -np.inf, None, False
+    for k, i in enumerate(rows):
+        t = t_all[i]
+        if last_pose is not None and t - last_t <= lost_after_s:
+            v = _velocity(hist, velocity_window_s)
+            prior[k] = last_pose + np.array([v[0], v[1], 0.0]) * (t - last_t)
+            search, source[k] = (0.0 if prev_ok else acquire_m), "track"
+        else:
+            prior[k], search, source[k] = gps[i], acquire_m, "gps"
+            hist.clear()
+        fix = localizer.localize(frames[i], prior[k], search_m=search)
+        if fix.ok and gate_m is not None and source[k] == "track" and prev_ok and _outside(fix.pose, prior[k], gate_m):
+            fix = _no_fix("fix outside the tracking gate", fix.probability)
+        if fix.ok and search > 0 and source[k] == "track" and gate_m is not None and _outside(fix.pose, prior[k], gate_m):
+            hist.clear()  # a searched fix away from the old track starts a new one: its velocity must not mix both
+        ok[k], prob[k], prev_ok = fix.ok, fix.probability, fix.ok
+        if fix.ok:
+            est[k] = last_pose = fix.pose
+            last_t = t
+            hist.append((t, float(fix.pose[0]), float(fix.pose[1])))
+            window_s[k] = fix.window_s
+    truth = np.stack([p["x"], p["y"], p["yaw"]], -1)[rows]
+    return {"frame_id": run.frame_ids[rows], "timestamp": t_all[rows], "estimate": est, "ok": ok,
+            "probability": prob, "prior": prior, "source": source.astype(str), "window_s": window_s, "truth": truth}

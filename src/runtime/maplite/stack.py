@@ -1,0 +1,404 @@
+"""The MapLite navigation stack (thesis 3.3, Fig. 3-2; control of 3.4.1, 5.5).
+
+Per sensor message:
+- wheel speed, IMU yaw rate -> local EKF (5.4.3): the smooth odometry frame everything is driven in;
+- labelled lidar scan -> topometric registration (3.3.3) with the odometry increment since the last
+  scan -> vehicle pose in the SD map frame x_t -> map->odometry transform T = o_t (+) x_t^-1 ->
+  route planner (3.3.4, Algorithm 1) -> mission FSM -> variational planner (3.3.5) on the scan with
+  the route as reference -> a local path stored in the odometry frame;
+- control tick -> pure pursuit on the stored path (d = 8 m, 3.4.1), dynamic speed controller (3.4.1)
+  capped by the speed law (5.5.2), PID loops for the steering rate and acceleration (3.4.1).
+
+Ablations of 3.4.4 are switches: ``registration`` (off: the map stays where GPS put it at start and
+moves with odometry only), ``variational`` (off: pure pursuit follows the route itself),
+``smart_replanning`` (off: A* on every map update).
+
+Mission: the FSM's INTERSECTION sub-task caps the speed for left/right turns (``turn_speed``);
+stopped within ``goal_radius`` of the goal ends the mission (no replan around the block); a goal
+at an intersection node is stopped at ``junction_stop`` before the node, or before the first node
+of its junction when OSM splits one junction into several close nodes (out of the junction, so the
+next route's first turn has room).
+Latency (3.3.4, the 'no smart replanning' ablation of 3.4.4): perception and planning run as one
+serial pipeline. A scan's path reaches the controller ``perception_latency`` plus the route
+planner's cost later: ``full_replan_latency`` when A* ran (100 ms on the car), else
+``fast_update_latency`` (1.5 ms). A scan that arrives while the pipeline is busy waits; a newer
+one replaces it (a queue of one, as a ROS subscriber keeps the latest), so a planner slower than
+the scan rate both delays every path and skips scans. All zero: paths apply at once.
+
+A registration that re-anchors along the road ('reanchored': a jump of up to 20 m when a junction
+comes into view, see topometric_registration) counts as registered; the route progress follows it.
+Faults degrade, never raise: no route -> stop; registration diverged or scan without road ->
+coast on odometry (counted) and slow to ``degraded_speed``; wheel-speed dropout longer than
+``odom_timeout`` -> the EKF coasts and the car slows down; the vehicle's own cell off the segmented
+road -> slow down; the perceived road ending ahead (the goal point within ``road_end_distance``
+and short of the reference: a dead end the misplaced map leads into) -> stop before its end, counted;
+any exception inside a step -> stop command, recorded in ``faults``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from src.maps.sd_map import SDMap
+from src.runtime.ekf import make_local_ekf
+from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
+from src.geometry.se2 import between, compose, inverse, to_frame, transform_points
+from src.runtime.maplite.localization.registration import (
+    RegistrationParams,
+    TopometricRegistration,
+)
+from src.runtime.maplite.planning.mission import ARRIVED, STOPPED, WAIT_GOAL, MissionFSM
+from src.runtime.control.pid import PID
+from src.runtime.control.pure_pursuit import PurePursuit
+from src.runtime.maplite.planning.route_planner import FastReplanner, RoadGraph
+from src.runtime.control.speed_control import DynamicSpeedController, SpeedLimits, speed_law
+from src.runtime.maplite.planning.variational_planner import VariationalParams, VariationalPlanner
+
+ROUTE_BEHIND_M = 10.0   # ours: route handed to the local planners, behind the car ...
+ROUTE_AHEAD_M = 100.0   # ... and ahead of it (> speed-control horizon 40 m + goal range 22 m)
+
+
+@dataclass
+class StackParams:
+    wheelbase: float = 2.7             # Prius wheelbase (ours)
+    lookahead: float = 8.0             # 3.4.1 pure pursuit d = 8 m (at speed)
+    min_lookahead: float = 4.0         # ours: lookahead at low speed (turns at junctions) ...
+    lookahead_time: float = 1.0        # ours: ... d(v) = clip(lookahead_time v, min_lookahead, lookahead); 0 = fixed d
+    max_steer: float = 0.55            # ours: Prius-like steering limit (rad)
+    alpha: float = 0.1                 # 5.5.2 alpha
+    recalculate_threshold: float = 8.0 # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
+    goal_tolerance: float = 30.0       # ours: goal farther than this from the graph is rejected
+    max_turn_deg: float = 135.0        # ours: no junction turn sharper than this on a route (route_planner)
+    degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
+    turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
+    junction_stop: float = 8.0         # ours: a goal at an intersection node: stop this far before it (= lookahead)
+    junction_cluster_gap: float = 25.0 # ours: ... before the first of its junction's nodes on the route, each this close to the next
+    odom_timeout: float = 0.5          # ours: wheel-speed silence that counts as a dropout (s)
+    diverged_slow_after: int = 5       # ours: consecutive failed registrations before slowing
+    road_end_distance: float = 8.0     # ours: goal point nearer than this (= lookahead) and ...
+    road_end_gap: float = 5.0          # ours: ... farther than this from r_n: the road ends, stop ...
+    road_end_margin: float = 3.0       # ours: ... this far before the goal point (it lies on the road's edge)
+    steer_pid: tuple = (8.0, 0.0, 0.1) # 3.4.1 steering PID gains -> steering rate (ours)
+    speed_pid: tuple = (1.5, 0.3, 0.0) # 3.4.1 speed PID gains -> acceleration (ours)
+    max_steer_rate: float = 0.8        # ours (rad/s)
+    max_accel: float = 1.5             # ours
+    max_brake: float = 4.0             # ours
+    registration: bool = True          # 3.4.4 ablation 1 off
+    variational: bool = True           # 3.4.4 ablation 2 off
+    smart_replanning: bool = True      # 3.4.4 ablation 4 off
+    variational_every: int = 1         # ours: run the variational planner on every n-th scan
+    perception_latency: float = 0.0    # s per scan for registration + variational planner (ours: 0 = instant)
+    fast_update_latency: float = 0.0   # s when only fast_update ran (3.3.4: 1.5 ms; 0 = instant)
+    full_replan_latency: float = 0.0   # s when A* ran (3.3.4: 100 ms; 0 = instant)
+    wheel_speed_var: float = 0.05 ** 2 # ours: EKF measurement variances
+    yaw_rate_var: float = 0.01 ** 2    # ours
+    speed: SpeedLimits = field(default_factory=SpeedLimits)
+    reg: RegistrationParams = field(default_factory=RegistrationParams)
+    var: VariationalParams = field(default_factory=VariationalParams)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> StackParams:
+        d = dict(d or {})
+        sub = {"speed": SpeedLimits, "reg": RegistrationParams, "var": VariationalParams}
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"maplite stack config: unknown keys {sorted(unknown)}; expected some of {sorted(names)}")
+        kw = {}
+        for k, v in d.items():
+            if k in sub:
+                sub_names = {f.name for f in fields(sub[k])}
+                bad = set(v) - sub_names
+                if bad:
+                    raise ValueError(f"maplite stack config: {k}: unknown keys {sorted(bad)}; expected some of {sorted(sub_names)}")
+                v = {kk: tuple(tuple(x) if isinstance(x, list) else x for x in vv) if isinstance(vv, list) else vv
+                     for kk, vv in v.items()}
+                kw[k] = sub[k](**v)
+            else:
+                kw[k] = tuple(v) if isinstance(v, list) else v
+        return cls(**kw)
+
+
+class MapLiteStack:
+    def __init__(self, sd_map: SDMap, initial_pose_map, params: StackParams | None = None, t0: float = 0.0,
+                 distance_map: RoadDistanceMap | None = None, graph: RoadGraph | None = None, seed: int = 0):
+        self.p = params or StackParams()
+        self.map = sd_map
+        self.dmap = distance_map or RoadDistanceMap(sd_map, cell=0.5)
+        if graph is None or graph.max_turn_deg != self.p.max_turn_deg:
+            graph = RoadGraph(sd_map, max_turn_deg=self.p.max_turn_deg)
+        self.graph = graph
+        self.ekf = make_local_ekf(t0=t0)
+        self.registration = TopometricRegistration(self.dmap, initial_pose_map, self.p.reg, seed=seed)
+        self.replanner = FastReplanner(self.graph, self.p.recalculate_threshold, self.p.goal_tolerance,
+                                       smart=self.p.smart_replanning)
+        self.mission = MissionFSM()
+        self._junctions = np.array([v.xy for v in sd_map.nodes.values() if v.kind == "intersection"]).reshape(-1, 2)
+        self._junction_ids = {n for n, v in sd_map.nodes.items() if v.kind == "intersection"}
+        self.variational = VariationalPlanner(self.p.var)
+        self.pursuit = PurePursuit(self.p.wheelbase, self.p.lookahead, self.p.max_steer,
+                                   self.p.min_lookahead, self.p.lookahead_time)
+        self.speed = DynamicSpeedController(self.p.speed, self.pursuit)
+        self.steer_pid = PID(*self.p.steer_pid, u_min=-self.p.max_steer_rate, u_max=self.p.max_steer_rate)
+        self.speed_pid = PID(*self.p.speed_pid, u_min=-self.p.max_brake, u_max=self.p.max_accel)
+        self.path_odom: np.ndarray | None = None     # what pure pursuit follows, odometry frame
+        self.route_odom: np.ndarray | None = None
+        self.stop_odom: np.ndarray | None = None     # where the perceived road ends (odometry frame)
+        self.last_scan_odom = self.ekf.pose
+        self.last_wheel_t = t0
+        self.t = t0
+        self.failed_registrations = 0
+        self.off_road = False
+        self._planned = False
+        self._pending: list = []       # (time the path reaches the controller, path)
+        self._waiting = None           # newest scan waiting for the busy pipeline
+        self._busy_until = -np.inf
+        self.delta_cmd = 0.0
+        self.v_cmd = 0.0
+        self.status: dict = {}
+        self.faults: list[str] = []
+        self.counts = {"scans": 0, "registration_ok": 0, "registration_coast": 0, "variational_none": 0,
+                       "no_route": 0, "dropout_ticks": 0, "scans_skipped": 0,
+                       "road_end": 0}
+
+    # ---- mission -------------------------------------------------------------------------
+    def set_goal(self, goal_map) -> bool:
+        """Accept a goal (map frame). Rejected (False, mission stays waiting) if off the road graph."""
+        proj = self.graph.project(np.asarray(goal_map, dtype=float))
+        if proj.distance > self.p.goal_tolerance:
+            self.status["goal"] = f"rejected: {proj.distance:.1f} m from the road graph"
+            return False
+        self.replanner.reset()
+        self.mission.set_goal(goal_map)
+        self.status["goal"] = "accepted"
+        return True
+
+    # ---- odometry --------------------------------------------------------------------------
+    def on_wheel_speed(self, t: float, v: float) -> None:
+        self.last_wheel_t = t          # a message arrived (gated or not): not a dropout
+        self.ekf.update_wheel_speed(t, v, self.p.wheel_speed_var)
+
+    def on_imu(self, t: float, yaw_rate: float) -> None:
+        self.ekf.update_imu(t, yaw_rate, self.p.yaw_rate_var)
+
+    @property
+    def odom_pose(self) -> np.ndarray:
+        return self.ekf.pose
+
+    def map_pose(self) -> np.ndarray:
+        """Vehicle pose in the SD map frame now: the last registered pose moved by odometry since."""
+        return compose(self.registration.pose, between(self.last_scan_odom, self.ekf.pose))
+
+    def map_to_odom(self) -> np.ndarray:
+        return compose(self.ekf.pose, inverse(self.map_pose()))
+
+    # ---- perception + planning (one labelled scan) ----------------------------------------
+    def on_scan(self, t: float, points, labels) -> None:
+        try:
+            self._on_scan(t, np.asarray(points, dtype=float).reshape(-1, 2), np.asarray(labels, dtype=bool).reshape(-1))
+        except Exception as exc:  # noqa: BLE001 - never out of the control loop: stop and record
+            self.faults.append(f"t={t:.2f} scan: {type(exc).__name__}: {exc}")
+            self.path_odom = None
+
+    @property
+    def _latency_modelled(self) -> bool:
+        p = self.p
+        return p.perception_latency > 0 or p.fast_update_latency > 0 or p.full_replan_latency > 0
+
+    def _on_scan(self, t, points, labels) -> None:
+        self.counts["scans"] += 1
+        self.ekf.predict_to(t)
+        job = (t, self.ekf.pose, points, labels)      # the scan with the odometry pose at its time
+        if not self._latency_modelled:
+            self._plan_scan(*job)
+            return
+        self._deliver(t)
+        if t >= self._busy_until:
+            self._run_pipeline(job, t)
+        else:
+            self.counts["scans_skipped"] += self._waiting is not None
+            self._waiting = job
+
+    def _run_pipeline(self, job, t_start: float) -> None:
+        """Process one scan now; its path reaches the controller when the compute time is over."""
+        before, astar = self.path_odom, self.replanner.stats["astar"]
+        self._plan_scan(*job)
+        full = self.replanner.stats["astar"] > astar
+        compute = self.p.perception_latency + (self.p.full_replan_latency if full else self.p.fast_update_latency)
+        self._busy_until = t_start + compute
+        self._pending.append((self._busy_until, self.path_odom))
+        self.path_odom = before
+
+    def _deliver(self, t: float) -> None:
+        while True:
+            while self._pending and self._pending[0][0] <= t:
+                self.path_odom = self._pending.pop(0)[1]
+            if self._waiting is None or self._busy_until > t:
+                return
+            job, self._waiting = self._waiting, None
+            self._run_pipeline(job, max(self._busy_until, job[0]))
+
+    def _plan_scan(self, t, odom, points, labels) -> None:
+        delta = between(self.last_scan_odom, odom)
+        if self.p.registration:
+            res = self.registration.update(delta, points, labels)
+            ok = res.status in ("ok", "recovered", "reanchored")
+            self.status["registration"] = res.status
+        else:
+            self.registration.predict(delta)
+            ok = True
+            self.status["registration"] = "disabled"
+        self.last_scan_odom = odom
+        self.counts["registration_ok" if ok else "registration_coast"] += 1
+        self.failed_registrations = 0 if ok else self.failed_registrations + 1
+        pose_map = self.registration.pose
+        T = compose(odom, inverse(pose_map))
+        if self.mission.goal is None or self.mission.state in (WAIT_GOAL, ARRIVED):
+            self.path_odom = None
+            return
+        route = self.replanner.route
+        remaining = self.mission.remaining(route)
+        # within goal_radius of the goal's point on the road (the route's end): stop here. Without
+        # this a full replan after a small overshoot would send the car round the block.
+        at_goal = route is not None and np.linalg.norm(pose_map[:2] - self.mission.stop_point(route)) < self.mission.goal_radius
+        if at_goal or (remaining is not None and remaining < self.mission.goal_radius):
+            if abs(self.ekf.x[3]) < self.mission.stopped_speed:
+                self.mission.state = ARRIVED   # stopped at the goal: no replan around the block
+            if at_goal or abs(self.ekf.x[3]) < self.mission.stopped_speed:
+                self.path_odom = None          # no path: the controller brakes to a stop
+                return
+        route_odom, status = self.replanner.step(self.mission.goal, pose_map, T)
+        self.status["route"] = status
+        if status in ("planned", "replanned"):
+            self.mission.new_route()
+            self.mission.stop_offset = self._junction_stop(self.replanner.route)
+        if route_odom is None:
+            self.counts["no_route"] += 1
+            self.mission.fail(status)
+            self.route_odom = self.path_odom = None
+            return
+        self.route_odom = route_odom
+        self.mission.update(self.replanner.route, pose_map, float(self.ekf.x[3]), self._junction_ids)
+        self.off_road = bool(len(points)) and not self._own_cell_is_road(points, labels)
+        route_ahead = self._route_ahead(route_odom)
+        ref_vehicle = to_frame(odom, route_ahead)
+        plan = None
+        if self.p.variational and self.path_odom is not None and self._planned and \
+                self.counts["scans"] % max(self.p.variational_every, 1):
+            return          # keep the last local plan (it lives in the odometry frame)
+        self._planned = False
+        if self.p.variational:
+            plan = self.variational.plan(points, labels, ref_vehicle)
+            if plan is None:
+                self.counts["variational_none"] += 1
+        self.stop_odom = None
+        if plan is not None and self._road_ends(plan, ref_vehicle):
+            self.counts["road_end"] += 1
+            self.path_odom = transform_points(odom, plan.path)       # no tail: stop at the road's end
+            self.stop_odom = transform_points(odom, plan.goal[None])[0]
+            self._planned = True
+        elif plan is not None:
+            # continue along the route beyond the local goal, shifted to start at it, so the
+            # lookahead never runs out and the path has no step where plan and route meet
+            j = int(np.argmin(np.linalg.norm(ref_vehicle - plan.goal, axis=1)))
+            tail = ref_vehicle[j + 1:] + (plan.goal - ref_vehicle[j])
+            local = np.vstack([plan.path, tail]) if len(tail) else plan.path
+            self.path_odom = transform_points(odom, local)
+            self._planned = True
+        else:
+            self.path_odom = route_ahead
+
+    def _route_ahead(self, route_odom: np.ndarray) -> np.ndarray:
+        """The route from ``ROUTE_BEHIND_M`` behind the vehicle's progress to ``ROUTE_AHEAD_M`` past it.
+
+        The local planners and pure pursuit start from the route point nearest the car. A route that
+        passes the same road twice (it loops round a block to head back, U-turns being barred) would
+        hand them the other pass, heading the wrong way, about half the time: the goal point then
+        flips behind the car, which weaves at full lock and stops at a 'road end' every few metres."""
+        s = self.replanner.route.s
+        progress = self.mission.progress
+        keep = (s >= progress - ROUTE_BEHIND_M) & (s <= progress + ROUTE_AHEAD_M)
+        return route_odom[keep] if keep.sum() >= 2 else route_odom[-2:]
+
+    def _junction_stop(self, route) -> float:
+        """How far before the route's end the car stops: 0, or, when the route ends at an
+        intersection node, ``junction_stop`` before the junction it belongs to (at most the route's
+        length). A junction that OSM splits into several nodes (a dual carriageway's crossing, a
+        small triangle) is one junction: its nodes on the route, each within ``junction_cluster_gap``
+        of the next, are walked back from the goal and the car stops before the first. Why: stopped
+        between them, the next route starts with two turns within 10-20 m from standstill, which
+        swept the car off the road or left it at a perceived road end until the goals timed out."""
+        if route is None or not len(self._junctions) or len(route.points) < 2:
+            return 0.0
+        if np.min(np.linalg.norm(self._junctions - route.points[-1], axis=1)) > 1.0:
+            return 0.0
+        entry = route.length
+        for node, s in zip(reversed(route.nodes), reversed(list(route.node_s))):
+            if node not in self._junction_ids or entry - s > self.p.junction_cluster_gap:
+                break
+            entry = float(s)
+        return float(min(route.length - entry + self.p.junction_stop, route.length))
+
+    def _road_ends(self, plan, ref_vehicle) -> bool:
+        """The goal point is close although the reference goes on: no perceived road ahead."""
+        if np.linalg.norm(plan.goal) >= self.p.road_end_distance:
+            return False
+        r = np.linalg.norm(ref_vehicle, axis=1)
+        ahead = ref_vehicle[int(np.argmin(r)):]
+        r_n = ahead[min(int(np.searchsorted(np.cumsum(np.linalg.norm(np.diff(ahead, axis=0), axis=1)),
+                                            self.p.var.goal_range)), len(ahead) - 1)]
+        return bool(np.linalg.norm(r_n - plan.goal) > self.p.road_end_gap)
+
+    def _own_cell_is_road(self, points, labels, radius: float = 2.0) -> bool:
+        near = np.linalg.norm(points, axis=1) < radius + 3.0
+        if near.sum() < 5:
+            return True
+        return bool(labels[near].mean() > 0.3)
+
+    # ---- control tick ----------------------------------------------------------------------
+    def control(self, t: float, v_meas: float, steer_meas: float, dt: float) -> tuple[float, float]:
+        """(steering rate, acceleration) for the actuators. Stops on any fault."""
+        try:
+            return self._control(t, v_meas, steer_meas, dt)
+        except Exception as exc:  # noqa: BLE001 - never out of the control loop
+            self.faults.append(f"t={t:.2f} control: {type(exc).__name__}: {exc}")
+            return 0.0, -self.p.max_brake
+
+    def _control(self, t, v_meas, steer_meas, dt):
+        self.ekf.predict_to(t)
+        self.t = t
+        self._deliver(t)
+        state = self.mission.state
+        path = self.path_odom
+        if path is None or state in (WAIT_GOAL, ARRIVED, STOPPED) or len(path) < 2:
+            self.delta_cmd, self.v_cmd = self.delta_cmd, 0.0
+        else:
+            local = to_frame(self.ekf.pose, path)
+            self.pursuit.set_speed(max(v_meas, 0.0))
+            delta = self.pursuit.command(local)
+            if delta is None:
+                self.v_cmd = 0.0
+            else:
+                self.delta_cmd = delta
+                remaining = self.mission.remaining(self.replanner.route)
+                if self.stop_odom is not None:
+                    ahead = float(to_frame(self.ekf.pose, self.stop_odom[None])[0, 0]) - self.p.road_end_margin
+                    remaining = ahead if remaining is None else min(remaining, ahead)
+                v = self.speed.command(local, max(v_meas, 0.0), dt, s_stop=remaining)
+                v = min(v, speed_law(delta, self.p.speed.v_max, self.p.alpha))
+                degraded = (t - self.last_wheel_t > self.p.odom_timeout
+                            or self.failed_registrations >= self.p.diverged_slow_after or self.off_road)
+                if t - self.last_wheel_t > self.p.odom_timeout:
+                    self.counts["dropout_ticks"] += 1
+                if degraded:
+                    v = min(v, self.p.degraded_speed)
+                if state == "INTERSECTION" and self.mission.current_manoeuvre in ("left", "right"):
+                    v = min(v, self.p.turn_speed)
+                self.v_cmd = v
+        steer_rate = self.steer_pid.step(self.delta_cmd, steer_meas, dt)
+        accel = self.speed_pid.step(self.v_cmd, v_meas, dt)
+        if self.v_cmd == 0.0 and v_meas < 0.5:
+            accel = -self.p.max_brake if v_meas > 0.05 else min(accel, 0.0)
+        return steer_rate, accel
