@@ -92,7 +92,7 @@ def synthetic_bscan(run, channel: int, start_xy, length_m: float, spacing_m: flo
 def synthetic_depth_axis(root: Path) -> dict:
     """The simulator's nominal depth axis for the radar parameters the dataset was made with
     (the simulator's defaults for a dataset without a generation manifest)."""
-    from src.sim.lgpr.config import from_mapping
+    from src.utils.config import from_mapping
     from src.sim.lgpr.dataset import MANIFEST, load_manifest
     from src.sim.lgpr.radar import RadarParams, depth_axis
 

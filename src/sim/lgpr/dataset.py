@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from src.data.grounded import layout
 from src.sim.lgpr.calibration import DayCalibration, DriftParams
-from src.sim.lgpr.config import as_plain, from_mapping
+from src.utils.config import as_plain, from_mapping
 from src.sim.lgpr.radar import RadarModel, RadarParams
 from src.sim.lgpr.routes import Route, RouteParams, default_routes, full_routes
 from src.sim.lgpr.runs import CatalogueParams, RunPlan, plan, with_measured
