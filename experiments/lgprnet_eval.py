@@ -50,7 +50,20 @@ def window_eval(module, dm, split: str) -> dict:
     return out
 
 
-def causal_eval(onnx_path: Path, dm, geom, every: int, acquire_m: float, gate_m, phases: int = 1) -> dict:
+def benchmark_lgprnet_config(overrides: dict):
+    """The weather benchmark's LGPRNet localizer and tracker (configs/benchmark/weather.yaml
+    ``lgprnet_*``), with ``overrides`` (None values: the benchmark's)."""
+    from src.runtime.lgpr.lgprnet_localizer import split_config
+
+    path = ROOT / "configs/benchmark/weather.yaml"
+    raw = OmegaConf.to_container(OmegaConf.load(path))
+    keys = {k[len("lgprnet_"):]: v for k, v in raw.items()
+            if k.startswith("lgprnet_") and k not in ("lgprnet_onnx", "lgprnet_geometry")}
+    keys.update({k: v for k, v in overrides.items() if v is not None})
+    return split_config(keys, str(path))
+
+
+def causal_eval(onnx_path: Path, dm, geom, loc_cfg, run_cfg) -> dict:
     from src.data.grounded.reader import parse_runs_csv
     from src.learning.lgprnet.windows import select_pairs
     from src.runtime.lgpr.lgprnet_localizer import LGPRNetLocalizer, localize_run
@@ -61,9 +74,8 @@ def causal_eval(onnx_path: Path, dm, geom, every: int, acquire_m: float, gate_m,
     for m, t in select_pairs(runs, dm.split, "test"):
         if m.run_id not in cache:
             cache[m.run_id] = LGPRNetLocalizer.from_packed(onnx_path, dm.packed_root / m.dirname, geometry=geom,
-                                                         phases=phases)
-        res = localize_run(cache[m.run_id], dm.packed_root / t.dirname, every=every, acquire_m=acquire_m,
-                           gate_m=tuple(gate_m) if gate_m else None)
+                                                         config=loc_cfg)
+        res = localize_run(cache[m.run_id], dm.packed_root / t.dirname, run_cfg)
         ok = res["ok"]
         e = res["estimate"][ok] - res["truth"][ok]
         yaw = res["truth"][ok, 2]
@@ -86,27 +98,30 @@ def main() -> None:
     ap.add_argument("--onnx", type=Path, default=None)
     ap.add_argument("--test-batches", type=int, default=32)
     ap.add_argument("--every", type=int, default=4, help="localize every k-th frame of the causal runs")
-    ap.add_argument("--acquire-m", type=float, default=2.0, help="search +-this along the track from a GPS prior")
-    ap.add_argument("--gate-m", type=float, nargs=2, default=(0.5, 0.25),
-                    help="tracking gate (along, lateral) as configs/benchmark/weather.yaml lgprnet_gate_m")
-    ap.add_argument("--phases", type=int, default=3,
-                    help="window phases per coarse window, as configs/benchmark/weather.yaml lgprnet_phases")
+    ap.add_argument("--acquire-m", type=float, default=None,
+                    help="search +-this along the track from a GPS prior (default: configs/benchmark/weather.yaml lgprnet_acquire_m)")
+    ap.add_argument("--gate-m", type=float, nargs=2, default=None,
+                    help="tracking gate (along, lateral) (default: configs/benchmark/weather.yaml lgprnet_gate_m)")
+    ap.add_argument("--phases", type=int, default=None,
+                    help="window phases per coarse window (default: configs/benchmark/weather.yaml lgprnet_phases)")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/lgprnet_eval.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
     from src.learning.lgprnet.datamodule import LGPRWindowDataModule
     from src.learning.lgprnet.module import LGPRNetModule
     from src.runtime.lgpr.windows import WindowGeometry
+    from src.utils.paths import display_path
 
     module = LGPRNetModule.load_from_checkpoint(str(args.ckpt), map_location="cpu").eval()
     dcfg = OmegaConf.load(ROOT / "configs/data/lgpr_windows.yaml")
     dm = LGPRWindowDataModule(root=str(ROOT / "data/grounded_synth"), packed_dir=str(ROOT / "data/cache/grounded_packed"),
                               routes=OmegaConf.to_container(dcfg.routes), geometry=module.geometry,
                               batch_size=64, val_batches=args.test_batches, test_batches=args.test_batches, seed=1234)
-    results = {"ckpt": str(args.ckpt), "val": window_eval(module, dm, "val"), "test": window_eval(module, dm, "test")}
+    results = {"ckpt": display_path(args.ckpt), "val": window_eval(module, dm, "val"), "test": window_eval(module, dm, "test")}
     if args.onnx is not None:
-        results["causal_test"] = causal_eval(args.onnx, dm, WindowGeometry(**module.geometry), args.every, args.acquire_m, args.gate_m,
-                                           args.phases)
+        loc_cfg, run_cfg = benchmark_lgprnet_config({"every": args.every, "acquire_m": args.acquire_m,
+                                                     "gate_m": args.gate_m, "phases": args.phases})
+        results["causal_test"] = causal_eval(args.onnx, dm, WindowGeometry(**module.geometry), loc_cfg, run_cfg)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(json.dumps(results, indent=2))

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKED = ROOT / "data" / "cache" / "grounded_packed" / "grounded_synth"
+from tests.helpers.paths import ROOT, default_data_marks
+
 KEYS = {"mean", "lateral", "longitudinal", "yaw_rmse", "score", "fix_rate", "n"}
 
-pytestmark = pytest.mark.skipif(not (PACKED / "run_0011").is_dir() or not (PACKED / "run_0023").is_dir(),
-                                reason="default synthetic GROUNDED dataset not packed (python train.py model=lgprnet)")
+pytestmark = default_data_marks("run_0011", "run_0023")   # starts evaluate.py on the packed default dataset
 
 
 def _run(tmp_path: Path, *overrides: str) -> dict:
@@ -46,13 +45,27 @@ def test_correlation_only_without_onnx(tmp_path):
     clear = res["correlation"]["clear"]
     assert clear["fix_rate"] > 0.9 and clear["mean"] < 0.2  # tracks the clear run on its clear map
     assert "not evaluated" in (tmp_path / "weather_table.md").read_text()
+    assert res["settings"]["fusion"] == {"correlation": "none", "lgprnet": "none"}  # Table 5.1 scores the fixes
+
+
+def test_fixes_through_the_dual_ekf(tmp_path):
+    """benchmark.fusion=ekf: both localizers' fixes go through the dual EKF of 5.4.3 on each target
+    run's wheel encoders and IMU (read from the GROUNDED dataset)."""
+    plain = _run(tmp_path / "plain", "benchmark.plots=false")
+    res = _run(tmp_path / "ekf", "benchmark.fusion=ekf", "benchmark.plots=false")
+    assert res["settings"]["fusion"] == {"correlation": "ekf", "lgprnet": "ekf"}
+    _check_method(res["correlation"])
+    clear, rain = res["correlation"]["clear"], res["correlation"]["rain"]
+    assert clear["fix_rate"] > 0.9 and clear["mean"] < 0.2
+    assert clear["yaw_rmse"] < plain["correlation"]["clear"]["yaw_rmse"]  # the IMU's heading
+    assert rain["mean"] != plain["correlation"]["rain"]["mean"]
 
 
 @pytest.fixture
 def tiny_lgprnet_onnx(tmp_path):
     """A tiny untrained LGPRNet exported as export.py does: exercises the pipeline, not accuracy."""
     from src.learning.onnx_export import export_onnx
-    from tests.lgprnet.conftest import tiny_module
+    from tests.helpers.lgprnet import tiny_module
 
     module = tiny_module().eval()
     path = tmp_path / "lgprnet.onnx"

@@ -2,7 +2,7 @@
 # an adaptive particle swarm over the 5-DOF pose (x, y, yaw, roll, pitch) in the map tunnel.
 # The thesis gives no numbers for the swarm ([32] tunes them online); every value below marked
 # "ours" is our choice, measured in experiments/bench_lgpr_correlation.py and tests/estimators.
-# Read by src.runtime.lgpr.correlation.localize_run(map_run, target_run, cfg) / CorrelationConfig.
+# Read by src.runtime.lgpr.correlation.localize_run(map_run, target_run, cfg) / CorrelationConfig, RunConfig.
 
 # -- search levels: "the number of particles, the size of the search region, and the number of
 #    iterations are tuned online" (5.4.2). Levels run in order until one's best r reaches `accept`.
@@ -55,12 +55,20 @@ max_lag_bins: 3               # ours: depth shift range for roll/pitch (1 deg pi
 yaw_polish_deg: 1.0           # ours: final parabola fit of r over yaw (one sweep barely sees yaw)
 seed: 0
 
-# -- causal run along a target run (localize_run; evaluation of thesis 6.3.1)
+# -- causal run along a target run (localize_run; evaluation of thesis 6.3.1) and its tracker
+#    (src/runtime/lgpr/tracking.py, TrackerConfig; the dual EKF's noise: FusionConfig in fusion.py)
 map_poses: ground_truth       # ground_truth (RTK) | lgpr_gps (the unit's own GPS: LGPR-GPS frame, 5.4.2)
 every: 1                      # localize every k-th sweep (1: the sensor's 126 Hz, 5.4.1)
 max_frames: 0                 # 0: whole run
+# none: the fixes alone (thesis 5.7.4 scores Table 5.1 on the localizer directly); ekf: through the
+# dual EKF of 5.4.3 on the run's wheel encoders and IMU (localize_run(..., odometry=...), or
+# `evaluate.py benchmark=weather benchmark.fusion=ekf`). Measured there on the first 300 sweeps of
+# each run: rain mean error 0.56 -> 0.14 m, snow 0.067 -> 0.064 m, clear yaw RMSE 0.0069 -> 0.0021
+# rad, but clear mean error +0.4 mm and longitudinal RMSE +1.1 mm; so not the default
+fusion: none
 lost_after_s: 0.5             # ours: no fix for this long -> re-initialise from the unit's GPS
 velocity_window_s: 0.25       # ours: constant-velocity motion model, a line fitted to recent fixes (no odometry)
+velocity_outlier_m: 0.2       # ours: that line refitted without fixes farther than this off it
 yaw_smoothing: 0.2            # ours: weight of a new fix's yaw against the predicted yaw
 max_yaw_rate: 1.0             # ours: rad/s clip of the motion model
 yaw_rate_window_s: 0.75       # ours: yaw rate = slope of the sweeps' own yaws over this window

@@ -8,9 +8,16 @@ trajectory plot per weather. Test routes ``benchmark.routes``; each target run (
 against the first clear map run of the same route, lane and direction.
 
 Errors are over all localized frames: a "no fix" frame carries what the localizer would coast on
-(both localizers: their constant-velocity prediction from the last fixes, or the unit's GPS once
-lost). The fix rate is reported beside. Ground truth is read
-only to score. "mean" is the mean of the per-frame planar error norms (Table 5.1's "mean error");
+(both localizers: their tracker's prediction, ``src.runtime.lgpr.tracking``, or the unit's GPS
+once lost). The fix rate is reported beside. Ground truth is read only to score.
+
+``benchmark.fusion``: null scores each localizer as its config says (``fusion`` of
+configs/estimator/lgpr_correlation.yaml, ``LGPRNetRunConfig.fusion``: "none", the fixes
+directly, as thesis 5.7.4 scores Table 5.1); "ekf" runs both through the dual EKF of 5.4.3 on
+each target run's wheel encoders and IMU (read from the GROUNDED dataset ``benchmark.dataset``);
+"none" forces the fixes alone.
+
+"mean" is the mean of the per-frame planar error norms (Table 5.1's "mean error");
 "lateral_mean" / "longitudinal_mean" the mean absolute error components across / along the lane
 (Table 5.1's lateral and longitudinal rows); "lateral" / "longitudinal" their RMSEs, the terms of
 Eq. 6.1 (``benchmarks.localization_in_weather``).
@@ -29,11 +36,15 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from src.evaluation.metrics import grounded as benchmarks
 from src.data.grounded.challenges import localization_in_weather_pairs
+from src.data.grounded.reader import GroundedDataset
+from src.evaluation.metrics import grounded as benchmarks
+from src.runtime.lgpr.fusion import Odometry
+
+CONFIG_FILE = "configs/benchmark/weather.yaml"
 
 WEATHER_ORDER = ("clear", "snow", "rain")
-# thesis Table 5.1 mean errors (m) and the Eq. 6.1 scores quoted in issue 3
+# thesis Table 5.1 mean errors (m) and the Eq. 6.1 scores of 5.7.4
 THESIS_MEAN = {"correlation": {"clear": 0.34, "snow": 0.39, "rain": 0.77},
                "lgprnet": {"clear": 0.32, "snow": 0.44, "rain": 0.47}}
 THESIS_SCORE = {"snow": 0.585, "rain": 0.595}
@@ -108,10 +119,22 @@ def _geometry(b, onnx):
                           input_scale=float(md["normalisation"]["scale"]))
 
 
-def run_weather_benchmark(cfg: DictConfig) -> dict:
+def run_weather_benchmark(*, name, routes, target_weathers, run_ids, every, max_frames, fusion, dataset, lgprnet_onnx,
+                          lgprnet_min_probability, lgprnet_gate_m, lgprnet_phases, lgprnet_acquire_m, lgprnet_geometry,
+                          correlation_config, packed_dir, output_dir, plots) -> dict:
+    # the keys of configs/benchmark/weather.yaml (packed_dir: set by the evaluate task when null)
+    cfg = OmegaConf.create({"benchmark": dict(locals())})
     from src.runtime.lgpr.correlation import localize_run as correlation_run
+    from src.runtime.lgpr.lgprnet_localizer import split_config
 
     b = cfg.benchmark
+    # the LGPRNet localizer's and tracker's keys: lgprnet_<field> of LGPRNetConfig / LGPRNetRunConfig
+    lgprnet_keys = {k[len("lgprnet_"):]: v for k, v in OmegaConf.to_container(b, resolve=True).items()
+                    if k.startswith("lgprnet_") and k not in ("lgprnet_onnx", "lgprnet_geometry")}
+    lgprnet_keys["every"] = int(b.every)
+    if fusion is not None:
+        lgprnet_keys["fusion"] = fusion
+    lgprnet_loc_cfg, lgprnet_run_cfg = split_config(lgprnet_keys, f"{CONFIG_FILE} (lgprnet_*)")
     out_dir = Path(b.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     root = _packed_root(cfg)
@@ -129,6 +152,9 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
     corr_cfg = OmegaConf.to_container(OmegaConf.load(b.correlation_config), resolve=True)
     corr_cfg["every"] = int(b.every)
     corr_cfg["max_frames"] = int(b.get("max_frames") or 0)
+    if fusion is not None:
+        corr_cfg["fusion"] = fusion
+    corr_fusion = corr_cfg.get("fusion", "none")
 
     onnx = b.get("lgprnet_onnx")
     lgprnet_reason = None
@@ -153,8 +179,12 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
         gt_t = np.asarray(p["timestamp"], dtype=float)
         gt = np.stack([p["x"], p["y"], p["yaw"]], -1).astype(float)
 
+        odometry = None
+        if "ekf" in (corr_fusion, lgprnet_run_cfg.fusion):  # the dual EKF reads the run's encoders and IMU
+            odometry = Odometry.from_run(GroundedDataset(b.dataset).run(tgt_id))
+
         t0 = time.perf_counter()
-        c = correlation_run(map_run, tgt_run, corr_cfg)
+        c = correlation_run(map_run, tgt_run, corr_cfg, odometry=odometry if corr_fusion == "ekf" else None)
         timing[f"correlation_run_{tgt_id}_s"] = time.perf_counter() - t0
         est = np.stack([c["x"], c["y"], c["yaw"]], -1).astype(float)
         ok = np.asarray(c["ok"], dtype=bool)
@@ -169,14 +199,10 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
             from src.runtime.lgpr.lgprnet_localizer import LGPRNetLocalizer
             from src.runtime.lgpr.lgprnet_localizer import localize_run as lgprnet_run
 
-            loc = LGPRNetLocalizer.from_packed(onnx, map_dir, geometry=_geometry(b, onnx),
-                                               min_probability=float(b.lgprnet_min_probability),
-                                               phases=int(b.get("lgprnet_phases", 1)))
+            loc = LGPRNetLocalizer.from_packed(onnx, map_dir, geometry=_geometry(b, onnx), config=lgprnet_loc_cfg)
             t0 = time.perf_counter()
-            r = lgprnet_run(loc, tgt_dir, every=int(b.every), acquire_m=float(b.get("lgprnet_acquire_m", 0.0)),
-                            lost_after_s=float(b.get("lgprnet_lost_after_s", 0.5)),
-                            velocity_window_s=float(b.get("lgprnet_velocity_window_s", 0.25)),
-                            gate_m=tuple(b.lgprnet_gate_m) if b.get("lgprnet_gate_m") else None)
+            r = lgprnet_run(loc, tgt_dir, lgprnet_run_cfg,
+                            odometry=odometry if lgprnet_run_cfg.fusion == "ekf" else None)
             if corr_cfg["max_frames"]:
                 r = {k: v[:corr_cfg["max_frames"]] for k, v in r.items()}
             timing[f"lgprnet_run_{tgt_id}_s"] = time.perf_counter() - t0
@@ -207,6 +233,7 @@ def run_weather_benchmark(cfg: DictConfig) -> dict:
     result["runs"] = {k: {w: [_public(x) for x in v[w]] for w in weathers} for k, v in per.items()
                       if lgprnet_reason is None or k == "correlation"}
     result["settings"] = {"routes": list(b.routes), "every": int(b.every), "max_frames": corr_cfg["max_frames"],
+                          "fusion": {"correlation": corr_fusion, "lgprnet": lgprnet_run_cfg.fusion},
                           "lgprnet_onnx": str(onnx) if onnx else None, "packed_dir": str(root),
                           "errors_over": "all localized frames (no-fix frames carry the coasting pose)"}
     result["thesis"] = {"mean": THESIS_MEAN, "lateral_mean": THESIS_LATERAL, "longitudinal_mean": THESIS_LONGITUDINAL,

@@ -222,6 +222,19 @@ class EKF:
             return self.update(t, [x, y], [X, Y], [var_xy, var_xy], "pose_fix")
         return self.update(t, [x, y, theta], [X, Y, THETA], [var_xy, var_xy, var_theta], "pose_fix")
 
+    def reset_position(self, x: float, y: float, var_xy: float) -> None:
+        """Set x, y to an absolute fix, ungated, with variance ``var_xy`` and no correlation to the
+        rest of the state: the (re-)initialisation when an LGPR localizer acquires or re-acquires
+        its track (5.4.3). The replay history is cut here, so a late measurement cannot undo it."""
+        self.x[X], self.x[Y] = float(x), float(y)
+        for i in (X, Y):
+            self.P[i, :] = 0.0
+            self.P[:, i] = 0.0
+            self.P[i, i] = float(var_xy)
+        self._gated_run.clear()
+        self._history = [(self.t, self.x.copy(), self.P.copy())]
+        self._applied = []
+
     @property
     def pose(self) -> np.ndarray:
         return self.x[[X, Y, THETA]].copy()

@@ -14,7 +14,7 @@ from src.runtime.lgpr.correlation import (
     correlation,
 )
 from src.runtime.lgpr.map import LgprMap
-from tests.estimators.lgpr_correlation_world import curved_path, offset, probe
+from tests.helpers.lgpr_correlation_world import curved_path, offset, probe
 
 CONFIG = Path(__file__).resolve().parents[2] / "configs" / "estimator" / "lgpr_correlation.yaml"
 

@@ -5,7 +5,7 @@ import pytest
 
 from src.runtime.lgpr.correlation import _Scorer, correlation
 from src.runtime.lgpr.map import ArrayGeometry, LgprMap
-from tests.estimators.lgpr_correlation_world import curved_path, offset, probe
+from tests.helpers.lgpr_correlation_world import curved_path, offset, probe
 
 
 @pytest.fixture(scope="module")

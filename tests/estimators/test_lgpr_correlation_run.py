@@ -1,16 +1,16 @@
-"""Causal localization along a run (thesis 6.3.1) and the rain property of SPEC 4."""
-
-from pathlib import Path
+"""Causal localization along a run (thesis 6.3.1), alone and through the dual EKF (5.4.3), and the
+synthetic world's rain property (rain degrades the correlation localizer, thesis 5.7.4)."""
 
 import numpy as np
 import pytest
 
 from src.runtime.lgpr.correlation import localize_run, write_estimates_csv
+from src.runtime.lgpr.fusion import Odometry
 from src.runtime.lgpr.map import ArrayGeometry, LgprMap
 from src.geometry.angles import angle_diff
-from tests.estimators.lgpr_correlation_world import FakeRun, curved_path, offset, probe
+from tests.helpers.lgpr_correlation_world import FakeRun, curved_path, offset, probe
+from tests.helpers.paths import PACKED, default_data_ready
 
-PACKED = Path(__file__).resolve().parents[2] / "data" / "cache" / "grounded_packed" / "grounded_synth"
 N_TARGET = 240
 
 
@@ -40,12 +40,24 @@ def world():
     return tunnel, truth, {"clear": run("clear", 0.0, "2021-07-19", 2), "rain": run("rain", 0.7, "2021-04-12", 3)}
 
 
+def _odometry(truth, t_frames, seed=0):
+    """Wheel encoders (1 cm steps) and IMU at 100 Hz along the true drive, as GROUNDED records them."""
+    rng = np.random.default_rng(seed)
+    dist = np.r_[0.0, np.cumsum(np.hypot(*np.diff(truth[:, :2], axis=0).T))]
+    t = np.arange(t_frames[0] - 0.3, t_frames[-1], 0.01)
+    d = np.interp(t, t_frames, dist, left=np.nan)
+    d = np.where(np.isnan(d), (t - t_frames[0]) * 13.86, d)  # rolling in before the first sweep
+    yaw = np.interp(t, t_frames, np.unwrap(truth[:, 2]))
+    return Odometry(t, np.floor(d / 0.01) * 0.01, t, np.gradient(yaw, t) + rng.normal(0, 0.003, t.size),
+                    yaw + rng.normal(0, 0.003, t.size))
+
+
 def _errors(est, truth):
     return np.hypot(est["x"] - truth[:, 0], est["y"] - truth[:, 1]), np.abs(angle_diff(est["yaw"], truth[:, 2]))
 
 
 def test_clear_run_is_accurate_and_rain_is_at_least_1_5x_worse(world):
-    """SPEC 4 measured property: the correlation localizer's error in rain >= 1.5x its clear error."""
+    """The synthetic world's measured property: the correlation localizer's error in rain >= 1.5x its clear error."""
     tunnel, truth, runs = world
     est = {w: localize_run(tunnel, r) for w, r in runs.items()}
     err = {w: _errors(e, truth) for w, e in est.items()}
@@ -58,6 +70,22 @@ def test_clear_run_is_accurate_and_rain_is_at_least_1_5x_worse(world):
     assert err["rain"][0].mean() >= 1.5 * err["clear"][0].mean()
     assert np.median(est["rain"]["correlation"]) < np.median(est["clear"]["correlation"]) - 0.2
     assert est["clear"]["prior"][0] == "gps" and np.all(est["clear"]["prior"][1:] == "track")
+
+
+def test_fixes_through_the_dual_ekf(world):
+    """fusion: ekf (5.4.3): every fix goes through the global EKF, the estimate is its pose; on the
+    clear run it stays as accurate as the fixes alone and its yaw follows the IMU."""
+    tunnel, truth, runs = world
+    odo = _odometry(truth, runs["clear"].poses["timestamp"])
+    plain = localize_run(tunnel, runs["clear"])
+    fused = localize_run(tunnel, runs["clear"], {"fusion": "ekf"}, odometry=odo)
+    (e_plain, y_plain), (e_fused, y_fused) = _errors(plain, truth), _errors(fused, truth)
+    assert fused["ok"].mean() > 0.95 and fused["prior"][0] == "gps"
+    assert e_fused.mean() < 0.08 and e_fused.mean() < 1.3 * e_plain.mean()
+    assert np.sqrt(np.mean(y_fused ** 2)) < np.radians(0.5)
+    assert np.abs(fused["x"] - plain["x"]).max() > 1e-3  # the estimates are the filter's, not the fixes
+    with pytest.raises(ValueError, match="odometry"):
+        localize_run(tunnel, runs["clear"], {"fusion": "ekf"})
 
 
 def test_estimates_are_causal(world):
@@ -77,7 +105,8 @@ def test_run_needs_the_units_gps_columns(world):
         localize_run(tunnel, FakeRun(runs["clear"].frames(), poses))
 
 
-@pytest.mark.skipif(not (PACKED / "run_0002" / "manifest.json").exists(), reason="default dataset not packed")
+@pytest.mark.slow
+@pytest.mark.skipif(not default_data_ready("run_0001", "run_0002"), reason="default synthetic dataset not packed (run `make data`)")
 def test_on_the_packed_default_dataset(tmp_path):
     from src.data.grounded.csvio import read_table
     from src.data.grounded.packer import open_packed

@@ -10,7 +10,8 @@ from src.runtime.lgpr.lgprnet_localizer import (
     localize_run,
 )
 from src.runtime.onnx_model import ModelMetadataError, OnnxModel
-from tests.lgprnet.conftest import PACKED, needs_data, straight_track, tiny_module
+from tests.helpers.lgprnet import straight_track, tiny_module
+from tests.helpers.paths import PACKED, needs_default_data
 
 
 def test_export_matches_torch(tiny_onnx):
@@ -71,7 +72,7 @@ def test_no_fix_cases(tiny_onnx):
     assert not fix.ok and "in-window probability" in fix.reason
 
 
-@needs_data
+@needs_default_data
 def test_localize_run_is_causal(tiny_onnx):
     loc = LGPRNetLocalizer.from_packed(tiny_onnx[0], PACKED / "run_0009", min_probability=0.0)
     out = localize_run(loc, PACKED / "run_0010", every=20, velocity_window_s=0.0)
@@ -86,7 +87,7 @@ def test_localize_run_is_causal(tiny_onnx):
 
 
 def test_constant_velocity_prior_known_answer():
-    from src.runtime.lgpr.lgprnet_localizer import _velocity
+    from src.runtime.lgpr.tracking import velocity as _velocity
 
     hist = [(t, 1.0 + 2.0 * t, -0.5 * t) for t in np.arange(0.0, 1.0, 0.05)]
     np.testing.assert_allclose(_velocity(hist, 0.25), [2.0, -0.5], atol=1e-9)

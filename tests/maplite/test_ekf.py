@@ -10,12 +10,12 @@ from src.runtime.ekf import (
     THESIS_PROCESS_NOISE,
     VX,
     X,
+    Y,
     make_global_ekf,
     make_local_ekf,
 )
-from tests.maplite.conftest import REAL
-
-ROOT = REAL.parents[2] / "main"
+from tests.helpers.paths import REAL_DATA as REAL
+from tests.helpers.paths import ROOT
 
 
 def drive(f, v, w, T, dt=0.02):
@@ -110,3 +110,21 @@ def test_gating_cannot_lock_a_sensor_out():
         t += 0.02
         f.update_wheel_speed(t, 0.0)
     assert f.stats["forced"] >= 1 and abs(f.x[VX]) < 0.5
+
+
+def test_reset_position_takes_a_far_fix_and_cannot_be_undone():
+    """Re-acquisition of an LGPR track (5.4.3): the fix sets x, y ungated however far the state was."""
+    f = make_global_ekf(x0=[50.0, -30.0, 0, 0, 0, 0, 0, 0])
+    t = 0.0
+    for _ in range(100):
+        t += 0.05
+        f.update_wheel_speed(t, 1.0)
+        f.update_imu(t, 0.0, yaw=0.0)
+        f.update_pose_fix(t, 50.0 + t, -30.0, var_xy=0.01)
+    assert not f.update_pose_fix(t + 0.01, 1050.0, -30.0, var_xy=0.01)  # a fix 1 km away is gated ...
+    f.reset_position(1050.0, -30.0, 0.01)                               # ... unless it re-initialises
+    assert f.pose[:2] == pytest.approx([1050.0, -30.0]) and f.P[X, X] == pytest.approx(0.01)
+    assert np.all(f.P[X, [i for i in range(8) if i != X]] == 0.0) and f.P[Y, Y] == pytest.approx(0.01)
+    assert not f.update_wheel_speed(t - 0.2, 1.0) and f.stats["too_late"] == 1  # no rewind past the reset
+    f.update_wheel_speed(t + 0.5, 1.0)
+    assert f.pose[0] == pytest.approx(1050.5, abs=0.05)

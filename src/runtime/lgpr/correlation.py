@@ -31,10 +31,13 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from src.runtime.lgpr.map import LgprMap
 from src.geometry.angles import wrap_to_pi
+from src.runtime.lgpr.fusion import Odometry
+from src.runtime.lgpr.map import LgprMap
+from src.runtime.lgpr.tracking import NO_FIX, OK, Fix, Tracker, TrackerConfig
+from src.utils.config import ConfigError, from_mapping
 
-OK, NO_FIX = "ok", "no fix"
+CONFIG_FILE = "configs/estimator/lgpr_correlation.yaml"
 
 
 def correlation(a, b, mask=None) -> float:
@@ -85,49 +88,22 @@ class CorrelationConfig:
     seed: int = 0
 
     @classmethod
-    def from_dict(cls, d) -> CorrelationConfig:
+    def from_dict(cls, d, where: str = CONFIG_FILE) -> CorrelationConfig:
+        """From a config mapping (``src.utils.config.from_mapping``: unknown keys are an error);
+        a level's ``yaw_deg``, ``roll_deg``, ``pitch_deg`` become its radians."""
         d = dict(d or {})
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"lgpr_correlation config: unknown key(s) {unknown}; expected some of {sorted(names)}")
         if "levels" in d:
             levels = []
-            for lv in d["levels"]:
+            for n, lv in enumerate(d["levels"]):
                 lv = dict(lv)
                 for k in ("yaw_deg", "roll_deg", "pitch_deg"):
                     if k in lv:
                         lv[k.replace("_deg", "_rad")] = float(np.radians(lv.pop(k)))
-                levels.append(SearchLevel(**lv))
+                levels.append(from_mapping(SearchLevel, lv, f"{where}: levels[{n}]"))
             if not levels:
-                raise ValueError("lgpr_correlation config: levels is empty; expected at least one search level")
+                raise ValueError(f"{where}: levels is empty; expected at least one search level")
             d["levels"] = tuple(levels)
-        return cls(**d)
-
-
-@dataclass
-class Fix:
-    """One localization result (5.4.2): vehicle pose, r_AB, overlap u, status and effort."""
-
-    x: float
-    y: float
-    yaw: float
-    roll: float
-    pitch: float
-    correlation: float
-    overlap: int
-    status: str
-    reason: str = ""
-    evaluations: int = 0
-    level: str = ""
-
-    @property
-    def ok(self) -> bool:
-        return self.status == OK
-
-    @property
-    def pose(self) -> np.ndarray:
-        return np.array([self.x, self.y, self.yaw, self.roll, self.pitch])
+        return from_mapping(cls, d, where)
 
 
 class _Scorer:
@@ -244,7 +220,8 @@ class CorrelationLocalizer:
         pose = self._pose(q[None, :], frame_of, lv)
         x, y, yaw, roll, pitch = (float(v[0]) for v in pose)
         name = lv.name
-        return Fix(x, y, float(wrap_to_pi(yaw)), roll, pitch, float(r), int(u), status, reason, scorer.evaluations, name)
+        return Fix(x, y, float(wrap_to_pi(yaw)), roll, pitch, status, reason, correlation=float(r), overlap=int(u),
+                   evaluations=scorer.evaluations, level=name)
 
     # -- internals ------------------------------------------------------------------------------
     def _levels(self, levels):
@@ -263,7 +240,7 @@ class CorrelationLocalizer:
         p = np.full(5, np.nan)
         pr = np.asarray(prior, dtype=np.float64).ravel()[:5]
         p[:pr.size] = pr
-        return Fix(*(float(v) for v in p), correlation=float("nan"), overlap=0, status=NO_FIX, reason=reason)
+        return Fix(*(float(v) for v in p), status=NO_FIX, reason=reason)
 
     @staticmethod
     def _scale(lv: SearchLevel) -> np.ndarray:
@@ -340,52 +317,54 @@ class CorrelationLocalizer:
 
 # ---- causal run along a target run (thesis 6.3.1) ---------------------------------------------
 @dataclass(frozen=True)
-class RunConfig:
-    """How ``localize_run`` drives the localizer; see configs/estimator/lgpr_correlation.yaml."""
+class RunConfig(TrackerConfig):
+    """How ``localize_run`` drives the localizer, and its tracker's settings (TrackerConfig of
+    src.runtime.lgpr.tracking); values and reasons in configs/estimator/lgpr_correlation.yaml."""
 
     map_poses: str = "ground_truth"
     every: int = 1  # localize every k-th sweep (1: all, the sensor's 126 Hz)
     max_frames: int = 0  # 0: the whole run
-    lost_after_s: float = 0.5  # no fix for this long -> re-initialise from the LGPR unit's GPS
-    velocity_window_s: float = 0.25
-    yaw_smoothing: float = 0.2  # weight of a new fix's yaw against the predicted yaw
     track_levels: tuple = ("tracking", "local")
     gps_levels: tuple = ("local", "wide")
-    max_yaw_rate: float = 1.0  # rad/s, clip of the motion model's yaw rate
+    # the tracker as measured for this localizer (TrackerConfig's defaults are the plain one)
+    velocity_outlier_m: float | None = 0.2
+    yaw_smoothing: float = 0.2
     yaw_rate_window_s: float = 0.75
-    yaw_from_course: bool = False  # predicted yaw from the course of the fixes (off: worse on curves)
-    min_course_speed: float = 1.0  # m/s
 
 
-def _split_config(cfg):
-    d = dict(cfg or {}) if not isinstance(cfg, CorrelationConfig) else {}
+def _split_config(cfg, where: str = CONFIG_FILE):
+    """One flat mapping (the YAML's keys) -> (CorrelationConfig, RunConfig)."""
+    if isinstance(cfg, CorrelationConfig):
+        return cfg, RunConfig()
+    d = dict(cfg or {})
     run_names = {f.name for f in fields(RunConfig)}
-    run = {k: (tuple(v) if k.endswith("_levels") else v) for k, v in d.items() if k in run_names}
+    names = run_names | {f.name for f in fields(CorrelationConfig)}
+    if set(d) - names:
+        raise ConfigError(f"{where}: unknown keys {sorted(set(d) - names)}; expected some of {sorted(names)}")
+    run = {k: v for k, v in d.items() if k in run_names}
     loc = {k: v for k, v in d.items() if k not in run_names}
-    return (cfg if isinstance(cfg, CorrelationConfig) else CorrelationConfig.from_dict(loc)), RunConfig(**run)
+    return CorrelationConfig.from_dict(loc, where), from_mapping(RunConfig, run, where)
 
 
-def localize_run(map_run, target_run, cfg=None) -> dict:
+def localize_run(map_run, target_run, cfg=None, odometry: Odometry | None = None) -> dict:
     """Localize every sweep of ``target_run`` against ``map_run``, causally; per-frame estimates.
 
     ``map_run``: an ``LgprMap`` or a packed GROUNDED run (``open_packed``; poses from
     ``cfg.map_poses``). ``target_run``: a packed run whose poses table has timestamp and the LGPR
     unit's GPS columns lgpr_utm_x, lgpr_utm_y, lgpr_yaw (the array pose, ~1.2 m error). Ground
     truth of the target is never read. ``cfg``: a mapping with the keys of CorrelationConfig and
-    RunConfig (configs/estimator/lgpr_correlation.yaml), or None for the defaults.
+    RunConfig (configs/estimator/lgpr_correlation.yaml), or None for the defaults. ``odometry``:
+    the target run's wheel encoders and IMU, for ``fusion: ekf`` (the dual EKF of 5.4.3).
 
-    Causality: the prior of sweep i is the previous estimate moved by a constant-velocity model
-    (a line through the array-centre fixes of the last ``velocity_window_s``; no odometry, no
-    ground truth), searched with ``track_levels``; its yaw is the previous yaw advanced by the yaw
-    rate of the sweeps' own yaws (or, with ``yaw_from_course``, the course of the fixes corrected
-    for the array's sideslip), and each fix's yaw is blended in with weight ``yaw_smoothing``. The first prior, and the
-    prior after ``lost_after_s`` without a fix, is the unit's GPS fix of sweep i, searched with
-    ``gps_levels``.
+    The tracker (``src.runtime.lgpr.tracking``) gives each sweep its prior: while tracking, the
+    motion model's prediction, searched with ``track_levels``; at the start and after
+    ``lost_after_s`` without a fix, the unit's GPS fix of the sweep, searched with ``gps_levels``.
+    The tracked point is the array centre, about which the search moves.
 
     Returns a dict of equal-length arrays, one row per localized sweep: frame_id, timestamp,
     x, y, yaw (vehicle origin, map frame), roll, pitch, correlation, overlap, ok (bool), status,
     reason, level, evaluations, prior ('gps' or 'track'). On a "no fix" sweep x, y, yaw are the
-    motion-model prediction (what a consumer coasts on) and ok is False.
+    motion model's prediction (what a consumer coasts on) and ok is False.
     """
     loc_cfg, run_cfg = _split_config(cfg)
     tunnel = map_run if isinstance(map_run, LgprMap) else LgprMap.from_packed(map_run, run_cfg.map_poses)
@@ -403,91 +382,19 @@ def localize_run(map_run, target_run, cfg=None) -> dict:
     if run_cfg.max_frames:
         sel = sel[:run_cfg.max_frames]
     localizer = CorrelationLocalizer(tunnel, loc_cfg)
+    tracker = Tracker(run_cfg, lever_m=(g.lever_x_m, g.lever_y_m), odometry=odometry)
     rows = []
-    hist: list[tuple[float, float, float, float]] = []  # (t, array x, array y, yaw) of recent fixes
-    yaw_hist: list[tuple[float, float]] = []  # (t, yaw of the sweep's own fix)
-    last = None  # (t, x, y, yaw, yaw_rate, yaw_rate known) of the last estimate
-    last_fix_t = -np.inf
     for i in sel:
         t = t_all[i]
-        if last is not None and t - last_fix_t <= run_cfg.lost_after_s:
-            vx, vy = _velocity(hist, run_cfg.velocity_window_s)
-            dt = t - last[0]
-            yaw_p = last[3] + last[4] * dt
-            speed = float(np.hypot(vx, vy))
-            span = hist[-1][0] - hist[0][0] if hist else 0.0
-            rate_known = last[5]
-            if run_cfg.yaw_from_course and rate_known and speed >= run_cfg.min_course_speed and span >= 0.8 * run_cfg.velocity_window_s:
-                # a car's rear axle moves along its heading; the array 1.1 m behind it also slips
-                # sideways by lever_x * yaw_rate, and the fitted velocity is that of the window's middle
-                t_mid = 0.5 * (hist[0][0] + hist[-1][0])
-                yaw_c = np.arctan2(vy, vx) - np.arctan2(g.lever_x_m * last[4], speed) + last[4] * (t - t_mid)
-                if abs(wrap_to_pi(yaw_c - yaw_p)) > np.pi / 2:  # reversing
-                    yaw_c += np.pi
-                yaw_p = float(yaw_p + wrap_to_pi(yaw_c - yaw_p))
-            ax, ay = g.array_centre(last[1], last[2], last[3])
-            px, py = g.vehicle_from_array(ax + vx * dt, ay + vy * dt, yaw_p)
-            prior, levels, source = (px, py, yaw_p), list(run_cfg.track_levels), "track"
-        else:
-            prior, levels, source = (gx[i], gy[i], gyaw[i]), list(run_cfg.gps_levels), "gps"
-            hist.clear()
-            yaw_hist.clear()
-        fix = localizer.localize(frames[i], prior, levels)
-        if fix.ok:
-            a = run_cfg.yaw_smoothing if source == "track" else 1.0
-            yaw = float(prior[2] + a * wrap_to_pi(fix.yaw - prior[2]))
-            x, y = fix.x, fix.y
-            if source == "track":  # move the vehicle origin with the smoothed yaw about the array
-                ax, ay = g.array_centre(fix.x, fix.y, fix.yaw)
-                x, y = g.vehicle_from_array(ax, ay, yaw)
-            hist.append((t, *g.array_centre(x, y, yaw), yaw))
-            yaw_hist.append((t, fix.yaw))  # raw sweep yaws: noisy but outside the feedback loop
-            rate = _yaw_rate(yaw_hist, run_cfg.yaw_rate_window_s, run_cfg.max_yaw_rate)
-            last, last_fix_t = (t, float(x), float(y), yaw, rate or 0.0, rate is not None), t
-        else:
-            x, y, yaw = (float(v) for v in prior)
-            if last is not None:
-                last = (t, x, y, yaw, last[4], last[5])
-        rows.append((ids[i], t, x, y, float(wrap_to_pi(yaw)), fix.roll, fix.pitch, fix.correlation, fix.overlap,
-                     fix.ok, fix.status, fix.reason, fix.level, fix.evaluations, source))
+        pred = tracker.predict(t, (gx[i], gy[i], gyaw[i]))
+        levels = run_cfg.track_levels if pred.source == "track" else run_cfg.gps_levels
+        fix, (x, y, yaw) = tracker.update(localizer.localize(frames[i], pred.pose, list(levels)))
+        rows.append((ids[i], t, float(x), float(y), float(wrap_to_pi(yaw)), fix.roll, fix.pitch, fix.correlation,
+                     fix.overlap, fix.ok, fix.status, fix.reason, fix.level, fix.evaluations, pred.source))
     names = ("frame_id", "timestamp", "x", "y", "yaw", "roll", "pitch", "correlation", "overlap", "ok", "status",
              "reason", "level", "evaluations", "prior")
     cols = list(zip(*rows)) if rows else [[] for _ in names]
     return {n: np.asarray(c) for n, c in zip(names, cols)}
-
-
-def _velocity(hist, window_s: float) -> tuple[float, float]:
-    """Array-centre velocity: a least-squares line through the fixes of the last ``window_s``,
-    refitted without fixes more than 0.2 m off it (0 with fewer than two fixes)."""
-    while len(hist) > 2 and hist[-1][0] - hist[0][0] > window_s:
-        hist.pop(0)
-    if len(hist) < 2:
-        return 0.0, 0.0
-    h = np.asarray(hist)
-    t = h[:, 0] - h[-1, 0]
-    if np.ptp(t) <= 0:
-        return 0.0, 0.0
-    keep = np.ones(t.size, dtype=bool)
-    for _ in range(2):
-        coef = np.polyfit(t[keep], h[keep, 1:3], 1)  # (2, 2): slope and intercept per axis
-        resid = np.hypot(*(h[:, 1:3] - (np.outer(t, coef[0]) + coef[1])).T)
-        new = resid < 0.2
-        if new.sum() < 2 or np.array_equal(new, keep):
-            break
-        keep = new
-    return float(coef[0, 0]), float(coef[0, 1])
-
-
-def _yaw_rate(yaw_hist, window_s: float, max_rate: float) -> float:
-    """Least-squares slope of the sweeps' own yaws over the last ``window_s`` (clipped); None
-    while they span less than half the window."""
-    while len(yaw_hist) > 2 and yaw_hist[-1][0] - yaw_hist[0][0] > window_s:
-        yaw_hist.pop(0)
-    h = np.asarray(yaw_hist)
-    if len(h) < 3 or np.ptp(h[:, 0]) < 0.5 * window_s:
-        return None
-    rate = np.polyfit(h[:, 0] - h[-1, 0], np.unwrap(h[:, 1]), 1)[0]
-    return float(np.clip(rate, -max_rate, max_rate))
 
 
 def write_estimates_csv(estimates: dict, path, only_fixes: bool = False) -> None:

@@ -29,26 +29,28 @@ every target, and the in-window probability, which rises with the best correlati
 to 0.026 m). Cost: one more window per phase in the batch (``experiments/bench_lgprnet.py``).
 
 ``localize_run`` runs it causally along a packed target run (each estimate uses only frames up
-to its time, 6.3.1), with the tracking policy of the correlation localizer's run
-(``src.runtime.lgpr.correlation.localize_run``): the prior is the last fix moved by a
-constant-velocity model (a line through the fixes of the last ``velocity_window_s``), searched
-over ``acquire_m`` when the frame before had no fix; after ``lost_after_s`` without a fix, and
-at the start, it is the LGPR unit's own GPS (``lgpr_utm_x, lgpr_utm_y, lgpr_yaw``), searched
-over ``acquire_m``. While tracking, a fix farther than ``gate_m`` (along, lateral) from the
-prediction is "no fix" (an innovation gate: the correlation localizer's tracking search cannot
-leave its +-0.25 m region either); a wrong track then ends by ``lost_after_s`` and GPS
-re-acquisition. A fix found by a search (the frame before had none) outside that gate starts a
-new track: the velocity forgets the old fixes (else one false fix, e.g. a target before the map
-start, and the next right one make a velocity of metres per frame that leads the prior away).
+to its time, 6.3.1), on the tracker both LGPR localizers share (``src.runtime.lgpr.tracking``):
+the prior is the tracker's prediction, searched over ``acquire_m`` when the frame before had no
+fix; after ``lost_after_s`` without a fix, and at the start, it is the LGPR unit's own GPS
+(``lgpr_utm_x, lgpr_utm_y, lgpr_yaw``), searched over ``acquire_m``. With ``gate_m`` (along,
+lateral) a tracking fix farther than that from the prediction is "no fix" (an innovation gate:
+the correlation localizer's tracking search cannot leave its +-0.25 m region either); a wrong
+track then ends by ``lost_after_s`` and GPS re-acquisition. A fix found by a search outside that
+gate starts a new track: the velocity forgets the old fixes (else one false fix, e.g. a target
+before the map start, and the next right one make a velocity of metres per frame that leads the
+prior away).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
+from src.runtime.lgpr.fusion import Odometry
+from src.runtime.lgpr.tracking import NO_FIX, OK, Fix, Tracker, TrackerConfig
 from src.runtime.lgpr.windows import (
     ARRAY_OFFSET_M,
     FRAME_SHAPE,
@@ -60,9 +62,45 @@ from src.runtime.lgpr.windows import (
     vehicle_to_array,
 )
 from src.runtime.onnx_model import OnnxModel
+from src.utils.config import ConfigError, from_mapping
 
 MODEL_NAME = "lgprnet"
 FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class LGPRNetConfig:
+    """The localizer's tunables: the thesis's one window at the coarse pose (5.6.1) by default;
+    configs/benchmark/weather.yaml (``lgprnet_*``) sets ours."""
+
+    min_probability: float = 0.5  # in-window probability below which the result is "no fix"
+    max_offset_m: float = 2.0  # coarse poses farther than this from the map track are "no fix"
+    phases: int = 1  # windows per coarse window, moved by k / phases of the frame spacing (module docstring)
+    threads: int = 1  # ONNX Runtime intra-op threads
+
+    def __post_init__(self):
+        if int(self.phases) != self.phases or self.phases < 1:
+            raise ValueError(f"phases: {self.phases!r}, expected an integer >= 1")
+
+
+@dataclass(frozen=True)
+class LGPRNetRunConfig(TrackerConfig):
+    """How ``localize_run`` drives the localizer, and its tracker (TrackerConfig of
+    src.runtime.lgpr.tracking: the plain constant-velocity tracker, the fixes' own yaws)."""
+
+    every: int = 1  # localize every k-th frame (1: the sensor's 126 Hz)
+    acquire_m: float = 0.0  # > 0: from a GPS prior or after a no-fix, search windows +-this along the track
+
+
+def split_config(values: Mapping | None, where: str) -> tuple[LGPRNetConfig, LGPRNetRunConfig]:
+    """One flat mapping of LGPRNetConfig and LGPRNetRunConfig keys -> both (unknown keys are an error)."""
+    d = dict(values or {})
+    loc_names = {f.name for f in fields(LGPRNetConfig)}
+    names = loc_names | {f.name for f in fields(LGPRNetRunConfig)}
+    if set(d) - names:
+        raise ConfigError(f"{where}: unknown keys {sorted(set(d) - names)}; expected some of {sorted(names)}")
+    return (from_mapping(LGPRNetConfig, {k: v for k, v in d.items() if k in loc_names}, where),
+            from_mapping(LGPRNetRunConfig, {k: v for k, v in d.items() if k not in loc_names}, where))
 
 
 def expected_metadata(geom: WindowGeometry) -> dict:
@@ -72,19 +110,8 @@ def expected_metadata(geom: WindowGeometry) -> dict:
             "rot_range_rad": geom.rot_range_rad, "normalisation": {"scale": geom.input_scale, "offset": 0.0}}
 
 
-@dataclass(frozen=True)
-class Fix:
-    """One localizer result: ``pose`` (x, y, yaw) of the vehicle when ``ok``, else None and ``reason``."""
-
-    ok: bool
-    pose: np.ndarray | None
-    probability: float
-    reason: str = ""
-    window_s: tuple[float, float] | None = None  # arc length of the first and last frame of the window used
-
-
 def _no_fix(reason: str, probability: float = 0.0) -> Fix:
-    return Fix(False, None, float(probability), reason)
+    return Fix(status=NO_FIX, reason=reason, probability=float(probability))
 
 
 class LGPRNetLocalizer:
@@ -95,23 +122,21 @@ class LGPRNetLocalizer:
         map_frames: (N, 11, 369) LGPR map frames (int8 GMR as packed, or float counts).
         map_poses: (N, 3) vehicle poses (x, y, yaw) of the map frames (rear axle, UTM).
         geometry: window constants the model must have been trained with.
-        min_probability: in-window probability below which the result is "no fix".
-        max_offset_m: coarse poses farther than this from the map track are "no fix".
-        phases: windows per coarse window, moved by k / phases of the frame spacing (module docstring).
+        config: LGPRNetConfig (or a mapping of its keys); keyword ``overrides`` replace its fields.
     """
 
     def __init__(self, model_path: str | Path, map_frames: np.ndarray, map_poses: np.ndarray,
-                 geometry: WindowGeometry | None = None, min_probability: float = 0.5, max_offset_m: float = 2.0,
-                 array_offset_m: float = ARRAY_OFFSET_M, threads: int = 1, phases: int = 1):
-        if int(phases) != phases or phases < 1:
-            raise ValueError(f"phases: {phases!r}, expected an integer >= 1")
-        self.phases = int(phases)
+                 geometry: WindowGeometry | None = None, config: LGPRNetConfig | Mapping | None = None,
+                 array_offset_m: float = ARRAY_OFFSET_M, **overrides):
+        base = from_mapping(LGPRNetConfig, config, "LGPRNetLocalizer config")
+        self.cfg = cfg = from_mapping(LGPRNetConfig, {**asdict(base), **overrides}, "LGPRNetLocalizer")
+        self.phases = int(cfg.phases)
         self.geom = geometry or WindowGeometry()
-        self.model = OnnxModel(model_path, expected=expected_metadata(self.geom), threads=threads)
+        self.model = OnnxModel(model_path, expected=expected_metadata(self.geom), threads=cfg.threads)
         self.track = MapTrack(map_frames, vehicle_to_array(map_poses, array_offset_m))
         if self.track.length < self.geom.length_m:
             raise ValueError(f"map: {self.track.length:.2f} m long, shorter than one {self.geom.length_m} m window")
-        self.min_probability, self.max_offset_m, self.array_offset_m = min_probability, max_offset_m, array_offset_m
+        self.min_probability, self.max_offset_m, self.array_offset_m = cfg.min_probability, cfg.max_offset_m, array_offset_m
         self._x = np.empty((1, self.geom.n_frames, *FRAME_SHAPE), dtype=np.float32)
 
     @classmethod
@@ -174,31 +199,17 @@ class LGPRNetLocalizer:
             return _no_fix(f"in-window probability {p:.2f} < {self.min_probability}", p)
         array_pose = decode_poses(self.track, idx[best:best + 1], pose[best:best + 1], self.geom)[0]
         s_win = (float(self.track.s[idx[best, 0]]), float(self.track.s[idx[best, -1]]))
-        return Fix(True, array_to_vehicle(array_pose, self.array_offset_m), p, window_s=s_win)
+        x, y, yaw = (float(v) for v in array_to_vehicle(array_pose, self.array_offset_m))
+        return Fix(x, y, yaw, status=OK, probability=p, window_s=s_win)
 
 
-def _velocity(hist: list[tuple[float, float, float]], window_s: float) -> np.ndarray:
-    """Planar velocity (2,): least-squares slope of the (t, x, y) fixes of the last ``window_s``
-    (dropped from ``hist`` when older); zero with fewer than two fixes or no time span."""
-    while hist and hist[-1][0] - hist[0][0] > window_s:
-        hist.pop(0)
-    h = np.asarray(hist, dtype=float).reshape(-1, 3)
-    if len(h) < 2 or np.ptp(h[:, 0]) <= 0:
-        return np.zeros(2)
-    return np.polyfit(h[:, 0] - h[-1, 0], h[:, 1:], 1)[0]
-
-
-def _outside(pose: np.ndarray, prediction: np.ndarray, gate_m: tuple[float, float]) -> bool:
-    """Whether ``pose`` lies outside the (along, lateral) gate about ``prediction`` (x, y, yaw)."""
-    c, s_ = np.cos(prediction[2]), np.sin(prediction[2])
-    dx, dy = pose[0] - prediction[0], pose[1] - prediction[1]
-    return bool(abs(c * dx + s_ * dy) > gate_m[0] or abs(-s_ * dx + c * dy) > gate_m[1])
-
-
-def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, every: int = 1,
-                 acquire_m: float = 0.0, lost_after_s: float = 0.5, velocity_window_s: float = 0.25,
-                 gate_m: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path,
+                 cfg: LGPRNetRunConfig | Mapping | None = None, odometry: Odometry | None = None,
+                 **overrides) -> dict[str, np.ndarray]:
     """Run ``localizer`` causally along a packed target run (6.3.1; policy in the module docstring).
+
+    ``cfg``: LGPRNetRunConfig (or a mapping of its keys); keyword ``overrides`` replace its fields.
+    ``odometry``: the target run's wheel encoders and IMU, for ``fusion: ekf`` (5.4.3).
 
     Returns arrays per localized frame: ``frame_id``, ``timestamp``, ``estimate`` (N, 3) vehicle
     poses (NaN where no fix), ``ok``, ``probability``, ``prior`` (N, 3) the coarse pose used (on a
@@ -208,39 +219,30 @@ def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path, eve
     """
     from src.data.grounded.packer import open_packed
 
+    base = from_mapping(LGPRNetRunConfig, cfg, "lgprnet localize_run cfg")
+    cfg = from_mapping(LGPRNetRunConfig, {**asdict(base), **overrides}, "lgprnet localize_run")
     run = open_packed(packed_target_dir)
     p = run.poses
     frames = run.frames("gmr")
     t_all = np.asarray(p["timestamp"], dtype=float)
     gps = array_to_vehicle(np.stack([p["lgpr_utm_x"], p["lgpr_utm_y"], p["lgpr_yaw"]], -1), localizer.array_offset_m)
-    rows = np.arange(0, len(run), max(int(every), 1))
+    rows = np.arange(0, len(run), max(int(cfg.every), 1))
     est = np.full((len(rows), 3), np.nan)
     prior = np.empty((len(rows), 3))
     ok = np.zeros(len(rows), dtype=bool)
     prob = np.zeros(len(rows))
     window_s = np.full((len(rows), 2), np.nan)
     source = np.empty(len(rows), dtype=object)
-    hist: list[tuple[float, float, float]] = []
-    last_t, last_pose, prev_ok = -np.inf, None, False
+    # the tracked point is the rear axle (lever 0): the committed LGPRNet results were measured so
+    tracker = Tracker(cfg, lever_m=(0.0, 0.0), odometry=odometry)
     for k, i in enumerate(rows):
-        t = t_all[i]
-        if last_pose is not None and t - last_t <= lost_after_s:
-            v = _velocity(hist, velocity_window_s)
-            prior[k] = last_pose + np.array([v[0], v[1], 0.0]) * (t - last_t)
-            search, source[k] = (0.0 if prev_ok else acquire_m), "track"
-        else:
-            prior[k], search, source[k] = gps[i], acquire_m, "gps"
-            hist.clear()
-        fix = localizer.localize(frames[i], prior[k], search_m=search)
-        if fix.ok and gate_m is not None and source[k] == "track" and prev_ok and _outside(fix.pose, prior[k], gate_m):
-            fix = _no_fix("fix outside the tracking gate", fix.probability)
-        if fix.ok and search > 0 and source[k] == "track" and gate_m is not None and _outside(fix.pose, prior[k], gate_m):
-            hist.clear()  # a searched fix away from the old track starts a new one: its velocity must not mix both
-        ok[k], prob[k], prev_ok = fix.ok, fix.probability, fix.ok
+        pred = tracker.predict(t_all[i], gps[i])
+        prior[k], source[k] = pred.pose, pred.source
+        fix = localizer.localize(frames[i], pred.pose, search_m=cfg.acquire_m if pred.searching else 0.0)
+        fix, estimate = tracker.update(fix)
+        ok[k], prob[k] = fix.ok, fix.probability
         if fix.ok:
-            est[k] = last_pose = fix.pose
-            last_t = t
-            hist.append((t, float(fix.pose[0]), float(fix.pose[1])))
+            est[k] = estimate
             window_s[k] = fix.window_s
     truth = np.stack([p["x"], p["y"], p["yaw"]], -1)[rows]
     return {"frame_id": run.frame_ids[rows], "timestamp": t_all[rows], "estimate": est, "ok": ok,

@@ -44,11 +44,6 @@ class ArrayGeometry:
     depth_window_m: float = 3.0
     nominal_permittivity: float = 6.25
 
-    @classmethod
-    def from_calibration(cls, calibration, **overrides) -> ArrayGeometry:
-        t = np.asarray(calibration.extrinsic("vehicle_to_lgpr").translation, dtype=float)
-        return cls(lever_x_m=float(t[0]), lever_y_m=float(t[1]), lever_z_m=float(t[2]), **overrides)
-
     @property
     def channel_pitch_m(self) -> float:
         return self.array_width_m / self.n_channels
@@ -150,10 +145,6 @@ class LgprMap:
 
     def __len__(self) -> int:
         return self.frames.shape[0]
-
-    @property
-    def length_m(self) -> float:
-        return float(self.arc[-1])
 
     # -- construction from GROUNDED runs -------------------------------------------------------
     @classmethod

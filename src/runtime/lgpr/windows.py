@@ -41,7 +41,7 @@ class WindowGeometry:
     n_window: int = 9            # N_W map frames; N_F = N_W + 1 with the target (5.6.2)
     length_m: float = 3.5        # window length, thesis optimum (Fig. 5-11)
     array_width_m: float = ARRAY_WIDTH_M
-    rot_range_rad: float = 0.1   # rotation label 0..1 spans +-rot_range
+    rot_range_rad: float = 0.05  # ours: rotation label 0..1 spans +-rot_range (the dataset's yaw spread, 5.6.2)
     input_scale: float = 1.0 / 32.0
 
     @property
