@@ -1,6 +1,6 @@
 """Benchmark of the online structured HD map estimator (thesis 4.3.3 "Belief Update") on one CPU core.
 
-The issue's goal: an estimator update per frame with the in-view parameters of one intersection at
+The goal (ours): an estimator update per frame with the in-view parameters of one intersection at
 256 x 256, 0.2 m in at most 100 ms (10 Hz). Measured, CPU time (time.process_time) and wall time,
 medians, one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1)):
 
@@ -14,7 +14,7 @@ medians, one thread (OMP_NUM_THREADS=1, cv2.setNumThreads(1)):
   crossroads_*     the synthetic 4-way crossroads (tests/hdmap) from a prior perturbed by up to 1 m,
                    vehicle at the centre: all 4 ports and ~40 knot parameters in view;
   drivable_sdt     the part of an update spent on the drivable-region transform the estimator
-                   derives from the three class transforms (module doc).
+                   derives from the three class transforms (src.runtime.maplite2.hdmap.estimator.fields).
 
 Reports the number of in-view parameters (knots, ports, corners) and the L-BFGS-B iterations / cost
 evaluations. The models are per-corner (src.runtime.maplite2.hdmap.model, ours: one intersection-corner
@@ -44,14 +44,15 @@ from src.maps.hd_loader import load_hd_map
 from src.maps.hd_paths import intersection_traversal
 from src.maps.hd_raster import LabelRasterizer
 from src.maps.hd_to_sd import derive_sd_map
-from src.runtime.maplite2.hdmap import estimator as hdmap_estimator
 from src.runtime.maplite2.hdmap.estimator import CLASSES, HDMapEstimator
+from src.runtime.maplite2.hdmap.estimator.fields import FieldGrid
 from src.runtime.maplite2.hdmap.fit import fit_hd_map
 from src.runtime.maplite2.hdmap.model import CORNER
 from src.runtime.maplite2.hdmap.prior import fit_prior
 from src.runtime.maplite2.distance_transforms import class_distance_transforms
+from src.utils.paths import real_data_dir
 
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real")) / "hd_maps"
+REAL = real_data_dir() / "hd_maps"
 TRAIN = {"lanelet2_karlsruhe_mapping_example": REAL / "lanelet2_karlsruhe_mapping_example.osm",
          "DEU_A9-3_1_T-1": REAL / "DEU_A9-3_1_T-1.xml"}
 HELDOUT = REAL / "DEU_Starnberg-1_1_T-1.xml"
@@ -98,12 +99,9 @@ def summary(rep) -> dict:
 
 
 def crossroads_case(repeats: int) -> dict:
-    from tests.hdmap import (
-        conftest as fixtures,  # the known-answer maps (pure functions)
-    )
-    from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+    from tests.helpers.hd_maps import crossroads_map, exact_crossroads_sd   # the known-answer maps of the tests
 
-    hd = fixtures.crossroads.__wrapped__()
+    hd = crossroads_map()
     fit = fit_hd_map(hd, exact_crossroads_sd(), iou_resolution_m=0, corners=CORNERS)
     m = fit.model
     rng = np.random.default_rng(0)
@@ -158,7 +156,7 @@ def main() -> None:
     grid_cpu = []
     for _ in range(args.repeats):
         c = time.process_time()
-        hdmap_estimator._Grid(frames[k], RES, poses[k], 10.0, 1.0)
+        FieldGrid(frames[k], RES, poses[k], 10.0, 1.0)
         grid_cpu.append(time.process_time() - c)
 
     result = {

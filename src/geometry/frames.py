@@ -1,4 +1,4 @@
-"""Frame and unit conventions used throughout maplite (SPEC section 2, thesis 6.5.1).
+"""Frame and unit conventions used throughout maplite (thesis 6.5.1; ARCHITECTURE.md "Data flow").
 
 - Frames follow ROS REP-103: x forward, y left, z up. The vehicle origin is the centre of the
   rear axle (thesis 6.5.1). World frames are UTM (easting = x, northing = y, metres).

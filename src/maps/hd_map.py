@@ -20,6 +20,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from src.geometry.polyline import arc_length, point_at
+from src.maps.components import UnionFind
 from src.maps.errors import MapFormatError
 
 LANE_LINE, ROAD_BORDER, VIRTUAL = "lane_line", "road_border", "virtual"
@@ -33,11 +35,10 @@ def _polyline_length(p: np.ndarray) -> float:
 def resample_fraction(poly: np.ndarray, n: int) -> np.ndarray:
     """``n`` points at equal arc-length fractions of ``poly`` (both ends kept)."""
     poly = np.asarray(poly, dtype=float)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poly, axis=0), axis=1))])
+    s = arc_length(poly)
     if s[-1] <= 0:
         return np.repeat(poly[:1], n, axis=0)
-    q = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(q, s, poly[:, 0]), np.interp(q, s, poly[:, 1])], axis=1)
+    return point_at(poly, s, np.linspace(0.0, s[-1], n))
 
 
 @dataclass(frozen=True)
@@ -257,21 +258,11 @@ class HDMap:
     def routing_components(self) -> list[set[int]]:
         """Weakly connected components of the routing graph, counting lateral neighbours and twins
         as connected (lane changes, same surface), largest first."""
-        parent = {k: k for k in self.lanes}
-
-        def find(a):
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            return a
-
+        uf = UnionFind(self.lanes)
         for lane in self.lanes.values():
             for r in lane.successors + lane.neighbours() + ((lane.twin,) if lane.twin is not None else ()):
-                parent[find(lane.id)] = find(r)
-        groups: dict[int, set[int]] = {}
-        for k in self.lanes:
-            groups.setdefault(find(k), set()).add(k)
-        return sorted(groups.values(), key=len, reverse=True)
+                uf.union(lane.id, r)
+        return uf.components()
 
     def road_centerline(self, road_id: int) -> np.ndarray:
         """(K, 2) polyline along the road's direction: between the two directions' lanes, or the

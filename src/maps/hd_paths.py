@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from src.geometry.polyline import arc_length
 from src.maps.hd_map import HDMap
 from src.maps.sd_map import resample_polyline
 
@@ -30,7 +31,7 @@ def lane_path(hd: HDMap, lane_id: int, before_m: float = 50.0, after_m: float = 
 
 def poses_along(path: np.ndarray, step_m: float) -> list[np.ndarray]:
     """Poses (x, y, yaw) every ``step_m`` of arc length along ``path``, heading along it."""
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    s = arc_length(path)
     poses = []
     for q in np.arange(0.0, s[-1], step_m):
         i = min(int(np.searchsorted(s, q)), len(path) - 2)

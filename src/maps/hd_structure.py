@@ -38,6 +38,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
+from src.maps.components import UnionFind
 from src.maps.hd_map import (
     HDIntersection,
     HDLane,
@@ -51,26 +52,6 @@ RASTER_RES_M = 0.2     # ours: intersection polygon union grid, finer than lane-
 CLOSE_M = 1.0          # ours: closes slivers between adjacent lane polygons
 
 
-class _UF:
-    def __init__(self, keys):
-        self.p = {k: k for k in keys}
-
-    def find(self, a):
-        while self.p[a] != a:
-            self.p[a] = self.p[self.p[a]]
-            a = self.p[a]
-        return a
-
-    def union(self, a, b):
-        self.p[self.find(a)] = self.find(b)
-
-    def groups(self) -> list[list]:
-        g: dict = {}
-        for k in self.p:
-            g.setdefault(self.find(k), []).append(k)
-        return sorted((sorted(v) for v in g.values()), key=lambda v: v[0])
-
-
 def _lateral(lane: HDLane) -> list[int]:
     out = list(lane.neighbours())
     if lane.twin is not None:
@@ -81,7 +62,7 @@ def _lateral(lane: HDLane) -> list[int]:
 def _lateral_groups(lanes: dict[int, HDLane], keys) -> dict[int, int]:
     """Lane id -> representative of its lateral group (neighbours and twins), within ``keys``."""
     keys = set(keys)
-    uf = _UF(keys)
+    uf = UnionFind(keys)
     for k in keys:
         for r in _lateral(lanes[k]):
             if r in keys:
@@ -165,7 +146,7 @@ def find_intersection_clusters(lanes: dict[int, HDLane]) -> list[list[int]]:
             crossings.add((a, b))
             cand |= {a, b}
 
-    uf = _UF(cand)
+    uf = UnionFind(cand)
     for a in cand:
         ln = lanes[a]
         for b in siblings[a] | set(ln.successors) | set(ln.predecessors) | set(_lateral(ln)):
@@ -321,7 +302,7 @@ def assemble_hd_map(lanes: dict[int, HDLane], epsg: int = 0, origin=None, source
     # ends linked directly to other sections' ends (not simple continuations) meet at one node:
     # the intersection one of them reaches, else a lane-less junction of their own
     n_x = len(clusters)
-    junction_uf = _UF([(i, e) for i in range(len(secs)) for e in "AB"])
+    junction_uf = UnionFind([(i, e) for i in range(len(secs)) for e in "AB"])
     for (i, end), (secs_there, _) in links.items():
         if (i, end) in simple:
             continue

@@ -2,7 +2,7 @@
 
 MapLite 2.0 estimates the HD map from an SD prior whose topology is right but whose centrelines
 can be off by about 10 m (thesis 4.3.1, "SD Map Model"). For BEV worlds rendered from real HD
-maps (SPEC 4) the SD prior is made here:
+maps (thesis 4.4.1) the SD prior is made here:
 - every HD intersection (and lane-less junction) becomes one node at its polygon centroid;
 - every road becomes edges along its centreline (between the two directions' lanes, the middle of
   the segment when one-way), split at joint nodes where the lane counts change, so that each

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from src.maps.components import UnionFind
 from src.maps.errors import MapFormatError
 
 
@@ -87,20 +88,10 @@ class SDMap:
 
     def components(self) -> list[set[int]]:
         """Connected components as node-id sets (direction ignored), largest first."""
-        parent = {n: n for n in self.nodes}
-
-        def find(a):
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            return a
-
+        uf = UnionFind(self.nodes)
         for e in self.edges:
-            parent[find(e.u)] = find(e.v)
-        groups: dict[int, set[int]] = {}
-        for n in self.nodes:
-            groups.setdefault(find(n), set()).add(n)
-        return sorted(groups.values(), key=len, reverse=True)
+            uf.union(e.u, e.v)
+        return uf.components()
 
     def largest_component(self) -> SDMap:
         keep = self.components()[0]

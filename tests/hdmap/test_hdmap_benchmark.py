@@ -3,7 +3,6 @@ a synthetic crossroads sequence through the Raw OSM and Prior rows, the outputs,
 SD prior rebuilt from the BEV world, and `evaluate.py benchmark=hdmap` end to end on it."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,12 +17,9 @@ from src.runtime.maplite2.hdmap.fit import fit_hd_map
 from src.evaluation.metrics.hdmap import EvalGrid
 from src.runtime.maplite2.hdmap.prior import fit_prior
 from src.evaluation import hdmap as hb
-
-ROOT = Path(__file__).resolve().parents[2]
-BEV = ROOT / "data" / "bev_synth_osm"
-PRIOR = ROOT / "data" / "maplite_prior.json"
+from tests.helpers.paths import BEV_OSM, MAPLITE_PRIOR, ROOT
 SETTINGS = OmegaConf.create({"raw_osm_lane_width_m": 3.5, "swath_half_width_m": 15.0, "eval_resolution_m": 0.2,
-                             "delta_max_m": 10.0})
+                             "delta_max_m": 10.0, "corner_round": None})
 
 
 def test_raw_osm_inflates_by_lanes_per_direction():
@@ -144,19 +140,21 @@ def test_split_drives_by_the_world_clock():
 
 
 def _need_world():
-    if not (BEV / "manifest.json").is_file():
-        pytest.skip(f"{BEV}: no BEV world (python simulate.py world=bev_osm)")
+    """The BEV world generated in data/ (the tests calling this are marked slow), else a skip."""
+    if not (BEV_OSM / "manifest.json").is_file():
+        pytest.skip(f"{BEV_OSM}: no BEV world (python simulate.py world=bev_osm)")
     try:
         from src.sim.bev.sequences import read_sequences
 
-        return read_sequences(BEV, maps=["FRA_Anglet-1_1_T-1"])
+        return read_sequences(BEV_OSM, maps=["FRA_Anglet-1_1_T-1"])
     except FileNotFoundError as err:
         pytest.skip(f"real HD map missing: {err}")
 
 
+@pytest.mark.slow
 def test_rebuilt_sd_map_reproduces_the_stored_sdt_channel():
     from src.runtime.maplite2.bev.grid import BevGridSpec
-    from src.sim.bev.sdt import sd_distance
+    from src.runtime.maplite2.bev.sdt import sd_distance_channel
 
     dataset, contexts, seqs = _need_world()
     ctx = contexts["FRA_Anglet-1_1_T-1"]
@@ -164,12 +162,14 @@ def test_rebuilt_sd_map_reproduces_the_stored_sdt_channel():
     spec = BevGridSpec.square(g["grid_m"], tuple(g["resolutions"]))
     seq = seqs[0]
     x, y, yaw = seq.poses[3]
-    mine = sd_distance(ctx.sd, x, y, yaw, spec, g["sdt_clip_m"]).astype(np.float16)
+    mine = sd_distance_channel(ctx.sd, (x, y, yaw), spec, g["sdt_clip_m"]).astype(np.float16)
     assert np.array_equal(mine, dataset.maps[ctx.name].bev[seq.frames[3], 5])
     other = derive_sd_map(ctx.hd, perturb_m=g["perturb_m"], seed=ctx.seed + 1)      # another seed does not
-    assert not np.array_equal(sd_distance(other, x, y, yaw, spec, g["sdt_clip_m"]).astype(np.float16), mine)
+    assert not np.array_equal(sd_distance_channel(other, (x, y, yaw), spec, g["sdt_clip_m"]).astype(np.float16),
+                              mine)
 
 
+@pytest.mark.slow
 def test_world_sequences_are_whole_drives():
     dataset, _, seqs = _need_world()
     m = dataset.maps["FRA_Anglet-1_1_T-1"]
@@ -184,6 +184,7 @@ def test_world_sequences_are_whole_drives():
         assert d.max() < 1e-9
 
 
+@pytest.mark.slow
 def test_evaluate_hdmap_end_to_end(tmp_path):
     """`python evaluate.py benchmark=hdmap` on the world's val map, Raw OSM and Prior rows."""
     from hydra import compose, initialize_config_dir
@@ -191,8 +192,8 @@ def test_evaluate_hdmap_end_to_end(tmp_path):
     from src.tasks.evaluate import run
 
     _need_world()
-    if not PRIOR.is_file():
-        pytest.skip(f"{PRIOR}: no prior (python train.py model=maplite_prior)")
+    if not MAPLITE_PRIOR.is_file():
+        pytest.skip(f"{MAPLITE_PRIOR}: no prior (python train.py model=maplite_prior)")
     with initialize_config_dir(version_base="1.3", config_dir=str(ROOT / "configs")):
         cfg = compose("evaluate", overrides=["benchmark=hdmap", "benchmark.rows=[raw_osm,prior]",
                                              "benchmark.maps=[FRA_Anglet-1_1_T-1]", f"paths.root_dir={ROOT}",
@@ -202,7 +203,7 @@ def test_evaluate_hdmap_end_to_end(tmp_path):
     for row in ("raw_osm", "prior"):
         assert set(data[row]) == {"trace_accuracy", "iou"} and len(data[row]["iou"]) == 2
         assert 0.0 < data[row]["iou"][0] <= 1.0
-    drives = json.loads((BEV / "manifest.json").read_text())["generator"]["drives"]["val"]   # one sequence per drive
+    drives = json.loads((BEV_OSM / "manifest.json").read_text())["generator"]["drives"]["val"]   # one sequence per drive
     assert len(data["sequences"]) == drives and data["maps"]["FRA_Anglet-1_1_T-1"]["sequences"] == drives
     assert "FRA_Anglet-1_1_T-1" not in data["settings"]["prior_train_maps"]
     assert report["prior"] == data["prior"]
@@ -212,6 +213,7 @@ def test_evaluate_hdmap_end_to_end(tmp_path):
     assert (tmp_path / "hdmap_table.md").is_file() and (tmp_path / "hdmap_fig4_6.png").is_file()
 
 
+@pytest.mark.slow
 def test_a_drive_plan_that_does_not_reproduce_the_poses_falls_back_to_them():
     from dataclasses import replace
 

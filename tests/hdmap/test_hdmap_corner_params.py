@@ -1,5 +1,5 @@
 """Per-corner intersection shapes in Theta (ours, beyond the thesis's straight port-to-port lines,
-4.3.1 / 4.4.3; issue 7): the ``corner`` parameter type of src.runtime.maplite2.hdmap.model, its fit
+4.3.1 / 4.4.3): the ``corner`` parameter type of src.runtime.maplite2.hdmap.model, its fit
 (src.runtime.maplite2.hdmap.fit.fit_corners), prior (src.runtime.maplite2.hdmap.prior), online estimate
 (src.runtime.maplite2.hdmap.estimator) and persistence; a prior without the type keeps the global k."""
 
@@ -14,15 +14,15 @@ from src.maps.hd_raster import (
     world_to_pixel,
 )
 from src.geometry import se2
-from src.runtime.maplite2.hdmap.estimator import HDMapEstimator
+from src.runtime.maplite2.hdmap.estimator import CLASSES, HDMapEstimator
 from src.runtime.maplite2.hdmap.fit import fit_corners, fit_hd_map
 from src.runtime.maplite2.hdmap.model import CORNER, CORNER_K_MAX, HDMapModel
 from src.runtime.maplite2.hdmap.persist import load_posterior, save_posterior
 from src.runtime.maplite2.hdmap.prior import MapLitePrior, PriorFormatError, fit_prior
 from src.runtime.maplite2.hdmap.render import _boundary_out, corner_curve, render
 from src.runtime.maplite2.distance_transforms import class_distance_transforms
-from tests.hdmap.test_hdmap_estimator import CLASSES, RES, SHAPE
-from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+from tests.helpers.hd_maps import exact_crossroads_sd
+from tests.helpers.hdmap_estimation import RES, SHAPE
 
 TRUE_K = np.array([0.5, 1.5, 0.5, 1.5])   # two different known shapes, alternating around the node
 

@@ -14,8 +14,8 @@ from src.evaluation.metrics.hdmap import EvalGrid
 from src.runtime.maplite2.hdmap.model import HDMapModel, HDModelError
 from src.runtime.maplite2.hdmap.prior import MapLitePrior, PriorFormatError, fit_prior
 from src.runtime.maplite2.hdmap.render import corner_curve, render
-from tests.hdmap.conftest import ARM_R0, ARM_W
-from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+from tests.helpers.hd_maps import ARM_R0, ARM_W
+from tests.helpers.hd_maps import exact_crossroads_sd
 
 HALF = ARM_W          # the crossroads' road half width (one 3.5 m lane each way)
 KERB_R = ARM_R0 - HALF  # its GT road ends at r = 10 are the tangent points of a kerb of radius 6.5 m

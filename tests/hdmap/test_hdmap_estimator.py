@@ -4,70 +4,24 @@ perturbed prior; out-of-view parameters stay unchanged; the smoothness term remo
 frames and a diverging optimisation leave the estimate as it was; on a real map the posterior's
 road-region IoU beats the MapLite prior's."""
 
-
 import numpy as np
 import pytest
 import yaml
 from scipy.optimize import OptimizeResult
-from scipy.spatial import cKDTree
 
 from src.maps.hd_loader import load_hd_map
 from src.maps.hd_paths import intersection_traversal
-from src.maps.hd_raster import (
-    BACKGROUND,
-    ROAD,
-    LabelRasterizer,
-    fill_polygons,
-    grid_coordinates,
-    world_to_pixel,
-)
+from src.maps.hd_raster import ROAD, LabelRasterizer, grid_coordinates
 from src.maps.hd_to_sd import derive_sd_map
-from src.maps.sd_map import resample_polyline
-from src.runtime.maplite2.hdmap import estimator as hdmap_estimator
-from src.runtime.maplite2.hdmap.estimator import (
-    CLASSES,
-    HDMapEstimator,
-    HDMapEstimatorParams,
-    load_estimator_params,
-)
+from src.runtime.maplite2.hdmap.estimator import HDMapEstimator, HDMapEstimatorParams, load_estimator_params
+from src.runtime.maplite2.hdmap.estimator import problems as estimator_problems
 from src.runtime.maplite2.hdmap.fit import fit_hd_map
-from src.runtime.maplite2.hdmap.model import LB, LINE, PORT_A, PORT_D, PORT_L, PORT_R, RB
+from src.runtime.maplite2.hdmap.model import LB, LINE, PORT_D, PORT_L, PORT_R, RB
 from src.runtime.maplite2.hdmap.prior import fit_prior
-from src.runtime.maplite2.hdmap.render import render
-from src.runtime.maplite2.distance_transforms import class_distance_transforms
-from tests.hdmap.conftest import OTHER_MAPS, ROOT, need
-from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
-
-SHAPE, RES = (256, 256), 0.2      # the thesis's BEV: 51.2 m at 0.2 m
-
-
-def oracle_dts(rasterizer: LabelRasterizer, pose, shape=SHAPE, res=RES, labels=None) -> dict:
-    """The GT label raster around ``pose`` -> the three class SDTs the estimator reads (all cells valid)."""
-    lab = rasterizer.labels(pose[:2], pose[2], shape, res) if labels is None else labels
-    d = class_distance_transforms(lab, np.ones(shape, bool), resolution=res, classes=(1, 2, 3))
-    return dict(zip(CLASSES, d))
-
-
-def perturbed(fit, seed=0, knot_m=1.0, port_m=1.0, port_rad=0.1, var_m2=1.0, var_rad2=0.05):
-    """The fitted (true) model with every mean moved by up to the given amounts, variances set."""
-    m = fit.model
-    rng = np.random.default_rng(seed)
-    scale = np.where(np.isin(m.ptype, (RB, LB, LINE)), knot_m, np.where(m.ptype == PORT_A, port_rad, port_m))
-    mean = fit.theta + rng.uniform(-1, 1, m.n_params) * scale
-    var = np.where(m.ptype == PORT_A, var_rad2, var_m2)
-    return m.copy_values(mean, var)
-
-
-def drive(est, hd, poses):
-    rast = LabelRasterizer(hd)
-    seen = np.zeros(est.model.n_params, int)
-    reports = []
-    for pose in poses:
-        rep = est.update(oracle_dts(rast, pose), RES, pose)
-        assert rep.ok, rep.message
-        seen[rep.in_view] += 1
-        reports.append(rep)
-    return seen, reports
+from tests.helpers.hd_maps import exact_crossroads_sd
+from tests.helpers.hdmap_estimation import RES, SHAPE, drive, oracle_dts, perturbed, swath_iou
+from tests.helpers.paths import ROOT, need
+from tests.helpers.real_maps import OTHER_MAPS
 
 
 def terminal_knots(model) -> np.ndarray:
@@ -90,7 +44,7 @@ def test_config_file_loads_and_names_bad_keys():
     p = load_estimator_params(cfg)
     assert p.delta_max == 10.0 and p.w_mu == (1.0, 0.2) and p.w_smooth == 0.05
     assert load_estimator_params(None) == HDMapEstimatorParams()
-    with pytest.raises(ValueError, match="unknown keys.*w_prior"):
+    with pytest.raises(ValueError, match="unknown key.*w_prior"):
         load_estimator_params({"w_prior": 1.0})
     with pytest.raises(ValueError, match="w_sigma"):
         load_estimator_params({"w_sigma": 1.5})
@@ -138,7 +92,7 @@ def test_straight_road_recovers_boundaries_and_lane_lines(straight_road):
 def test_boundaries_far_off_find_their_own_edge_not_the_nearest_one(straight_road):
     """A prior shifted sideways by more than half the road: its right boundary starts inside the road,
     nearer the LEFT edge. An unsigned |E| pulls it onto that edge (the road collapses off the driven
-    lane: issue 7, Anglet drive2); the oriented boundary cost only accepts an edge with the road on the
+    lane, as seen on Anglet drive2); the oriented boundary cost only accepts an edge with the road on the
     boundary's inner side, so rb and lb each return to their own edge."""
     sd = derive_sd_map(straight_road, 0.0)
     fit = fit_hd_map(straight_road, sd, iou_resolution_m=0)
@@ -302,7 +256,7 @@ def test_a_diverging_optimisation_keeps_the_estimate(crossroads_estimator, monke
              "worse": np.clip(x0 + 0.5 * (bounds[:, 1] - x0), None, bounds[:, 1])}[result]
         return OptimizeResult(x=x, nit=1, nfev=1, success=False)
 
-    monkeypatch.setattr(hdmap_estimator, "minimize", broken)
+    monkeypatch.setattr(estimator_problems, "minimize", broken)     # the solver of every problem
     want = {"nan": "non-finite", "far": "step bounds", "worse": "cost rose"}[result]
     _unchanged(est, est.update(dts, RES, pose), before, want)
 
@@ -311,19 +265,6 @@ def test_a_diverging_optimisation_keeps_the_estimate(crossroads_estimator, monke
 def drive_through(hd, intersection_id, before_m=50.0, after_m=35.0, step_m=4.0):
     """Poses (x, y, yaw) every ``step_m`` along a lane path through one intersection, and the path."""
     return intersection_traversal(hd, intersection_id, before_m, after_m, step_m)
-
-
-def swath_iou(hd, model, path, half_width=15.0, res=0.5) -> float:
-    """Road-region IoU of the rendered model against the GT drivable cells within ``half_width`` of the
-    path (thesis 4.4.3: a 30 m swath around the vehicle)."""
-    lo, hi = path.min(0) - half_width - 2, path.max(0) + half_width + 2
-    centre = 0.5 * (lo + hi)
-    shape = (int(np.ceil((hi[0] - lo[0]) / res)), int(np.ceil((hi[1] - lo[1]) / res)))
-    dist, _ = cKDTree(resample_polyline(path, 0.25)).query(grid_coordinates(centre, 0.0, shape, res).reshape(-1, 2))
-    swath = (dist <= half_width).reshape(shape)
-    gt = LabelRasterizer(hd).labels(centre, 0.0, shape, res) != BACKGROUND
-    est = fill_polygons(shape, [world_to_pixel(p, centre, 0.0, shape, res) for p in render(model).road_region()])
-    return float(np.count_nonzero(gt & est & swath) / np.count_nonzero((gt | est) & swath))
 
 
 def test_real_map_posterior_beats_the_prior(train_fits):

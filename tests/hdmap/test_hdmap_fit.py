@@ -6,22 +6,9 @@ import pytest
 
 from src.maps.hd_raster import fill_polygons, world_to_pixel
 from src.maps.hd_to_sd import derive_sd_map
-from src.maps.sd_map import SDEdge, SDMap, SDNode
 from src.runtime.maplite2.hdmap.fit import fit_hd_map, road_region_iou
 from src.runtime.maplite2.hdmap.render import render
-from tests.hdmap.conftest import ARM_R0, ARM_R1, ARM_W, ROAD_Y
-
-
-def exact_crossroads_sd() -> SDMap:
-    """The crossroads' true SD map: four straight two-way edges from the arm ends to a node at (0, 0)."""
-    nodes = {0: SDNode(0, np.zeros(2), "intersection")}
-    edges = []
-    for i in range(4):
-        phi = i * np.pi / 2
-        d = np.array([np.cos(phi), np.sin(phi)])
-        nodes[i + 1] = SDNode(i + 1, ARM_R1 * d, "terminal")
-        edges.append(SDEdge(i, 0, i + 1, np.stack([np.zeros(2), ARM_R1 * d]), lanes_forward=1, lanes_backward=1))
-    return SDMap(nodes, edges, source="crossroads SD")
+from tests.helpers.hd_maps import ARM_R0, ARM_R1, ARM_W, ROAD_Y, exact_crossroads_sd
 
 
 def test_straight_road_recovers_widths_and_lane_lines(straight_road):

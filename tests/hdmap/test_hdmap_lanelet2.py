@@ -1,4 +1,4 @@
-"""Lanelet2 export of the HD map model (thesis 4.3.1 model; SPEC 7; issue 7 item 6): the export of
+"""Lanelet2 export of the HD map model (thesis 4.3.1 model; ours, beyond the thesis): the export of
 the fitted crossroads loads in lanelet2 with no errors, its routing graph (German vehicle rules)
 routes every entry lane to every exit of the other arms, and load_hd_map reads back lanes on the
 rendered geometry in the SD map's frame; a real map's fit exports, reloads and routes a drive; bad
@@ -20,9 +20,10 @@ from src.runtime.maplite2.hdmap.fit import fit_hd_map
 from src.runtime.maplite2.hdmap.model import HDMapModel
 from src.runtime.maplite2.hdmap.render import render
 from src.runtime.maplite2.hdmap.lanelet2_export import Lanelet2ExportError, export_lanelet2
-from tests.hdmap.conftest import OTHER_MAPS, ROOT, TRAIN_MAPS, need
-from tests.hdmap.test_hdmap_estimator import perturbed
-from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+from tests.helpers.hd_maps import exact_crossroads_sd
+from tests.helpers.hdmap_estimation import perturbed
+from tests.helpers.paths import ROOT, need
+from tests.helpers.real_maps import OTHER_MAPS, TRAIN_MAPS
 
 lanelet2 = pytest.importorskip("lanelet2")
 from lanelet2.io import Origin
@@ -271,6 +272,7 @@ def test_a_failing_write_keeps_the_previous_file(crossroads_fit, tmp_path, monke
     assert out.read_text() == before and sorted(p.name for p in tmp_path.iterdir()) == ["map.osm"]
 
 
+@pytest.mark.slow         # runs a fresh interpreter
 def test_importing_the_exporter_does_not_need_lanelet2():
     code = "import sys, src.runtime.maplite2.hdmap.lanelet2_export; print('lanelet2' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], check=False, cwd=ROOT, capture_output=True, text=True,

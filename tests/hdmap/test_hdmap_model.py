@@ -3,24 +3,13 @@
 import numpy as np
 import pytest
 
-from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.maps.sd_map import SDEdge
 from src.geometry import se2
 from src.runtime.maplite2.hdmap.fit import fit_hd_map
 from src.runtime.maplite2.hdmap.model import TYPE_CLASS, TYPES, HDMapModel, HDModelError
 from src.runtime.maplite2.hdmap.render import parameter_points, render
-from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
-
-
-def y_sd() -> SDMap:
-    """A 3-way node at (0, 0) with a joint on one arm where the lane count changes."""
-    nodes = {0: SDNode(0, np.zeros(2), "intersection"), 1: SDNode(1, np.array([80.0, 0.0]), "terminal"),
-             2: SDNode(2, np.array([0.0, 70.0]), "terminal"), 3: SDNode(3, np.array([-40.0, -5.0]), "joint"),
-             4: SDNode(4, np.array([-90.0, -5.0]), "terminal")}
-    edges = [SDEdge(0, 0, 1, np.array([[0, 0], [40, 3], [80, 0.0]]), lanes_forward=1, lanes_backward=1),
-             SDEdge(1, 2, 0, np.array([[0, 70], [0, 0.0]]), lanes_forward=2, lanes_backward=0, oneway=True),
-             SDEdge(2, 0, 3, np.array([[0, 0], [-40, -5.0]]), lanes_forward=1, lanes_backward=1),
-             SDEdge(3, 3, 4, np.array([[-40, -5], [-90, -5.0]]), lanes_forward=2, lanes_backward=2)]
-    return SDMap(nodes, edges, source="y")
+from tests.helpers.hd_maps import exact_crossroads_sd
+from tests.helpers.sd_maps import y_sd
 
 
 def test_layers_and_parameter_counts():

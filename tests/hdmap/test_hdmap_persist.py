@@ -1,4 +1,4 @@
-"""Persistent HD maps (thesis 7.4.2, beyond the thesis; issue 7 item 7): a crossroads traversal with
+"""Persistent HD maps (thesis 7.4.2 future work, beyond the thesis): a crossroads traversal with
 oracle distance transforms is saved, loaded as the prior of the next traversal (bit-exact means and
 variances), and the second traversal's road IoU is at least the first's; files for another SD map,
 format or version are refused naming the file and field; a partially overlapping SD map (another
@@ -22,8 +22,8 @@ from src.runtime.maplite2.hdmap.persist import (
     structure,
 )
 from src.runtime.maplite2.hdmap.render import render
-from tests.hdmap.test_hdmap_estimator import drive, perturbed
-from tests.hdmap.test_hdmap_fit import exact_crossroads_sd
+from tests.helpers.hd_maps import exact_crossroads_sd
+from tests.helpers.hdmap_estimation import drive, perturbed, swath_iou
 
 ALONG_X = [np.array([x, -1.75, 0.0]) for x in np.arange(-40.0, 41.0, 5.0)]           # west -> east
 ALONG_Y = [np.array([1.75, y, np.pi / 2]) for y in np.arange(-40.0, 41.0, 5.0)]      # south -> north
@@ -32,9 +32,9 @@ ALONG_Y = [np.array([1.75, y, np.pi / 2]) for y in np.arange(-40.0, 41.0, 5.0)] 
 @pytest.fixture(scope="module")
 def first_pass(tmp_path_factory):
     """The crossroads from a perturbed prior (up to 2 m / 0.1 rad off), driven west -> east, saved."""
-    from tests.hdmap.conftest import crossroads as crossroads_fixture
+    from tests.helpers.hd_maps import crossroads_map
 
-    hd = crossroads_fixture.__wrapped__()
+    hd = crossroads_map()
     fit = fit_hd_map(hd, exact_crossroads_sd(), iou_resolution_m=0)
     prior = perturbed(fit, seed=0, knot_m=2.0, port_m=2.0)
     est = HDMapEstimator(prior)
@@ -159,11 +159,11 @@ def test_starnberg_second_traversal_from_the_saved_posterior(train_fits, tmp_pat
     """Starnberg (never trained on), MapLite prior, oracle DTs: drive GT lane 78 through intersection 1,
     save, load, drive lane 110 through it; road IoU in the 30 m swath of both drives."""
     from src.maps.hd_loader import load_hd_map
+    from src.maps.hd_paths import lane_path
     from src.maps.hd_to_sd import derive_sd_map
     from src.runtime.maplite2.hdmap.prior import fit_prior
-    from tests.hdmap.conftest import OTHER_MAPS, need
-    from tests.hdmap.test_hdmap_estimator import swath_iou
-    from tests.hdmap.test_hdmap_lanelet2 import lane_path
+    from tests.helpers.paths import need
+    from tests.helpers.real_maps import OTHER_MAPS
 
     hd = load_hd_map(need(OTHER_MAPS["DEU_Starnberg-1_1_T-1"]))
     prior = fit_prior([f for _, f in train_fits.values()], {"train": sorted(train_fits)})

@@ -15,7 +15,7 @@ from src.runtime.maplite2.hdmap.prior import (
     fit_prior,
     regress,
 )
-from tests.hdmap.test_hdmap_model import y_sd
+from tests.helpers.sd_maps import y_sd
 
 
 def test_regression_recovers_known_mean_and_variance():

@@ -1,18 +1,11 @@
-"""The prior-bound experiment's width hedging on a known answer (experiments/hdmap_prior_bound.py; its
+"""The prior-bound experiment's width hedging on a known answer (src.evaluation.hdmap_bound; its
 moved ground truth is tested with the metrics, tests/hdmap/test_hdmap_metrics.py)."""
-
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 
+from src.evaluation.hdmap_bound import widened
 from src.maps.sd_map import SDEdge, SDMap, SDNode
 from src.runtime.maplite2.hdmap.model import LB, LINE, PORT_D, RB, HDMapModel
-
-ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("hdmap_prior_bound", ROOT / "experiments" / "hdmap_prior_bound.py")
-bound = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bound)
 
 
 def test_widened_scales_only_the_lateral_parameters():
@@ -21,7 +14,7 @@ def test_widened_scales_only_the_lateral_parameters():
     model = HDMapModel(sd)
     mean = np.where(model.ptype == RB, -3.5, np.where(model.ptype == LB, 3.5, 0.25))
     model = model.copy_values(mean, np.ones_like(mean))
-    wide = bound.widened(model, 1.5)
+    wide = widened(model, 1.5)
     np.testing.assert_allclose(wide.mean[model.ptype == RB], -5.25)
     np.testing.assert_allclose(wide.mean[model.ptype == LB], 5.25)
     np.testing.assert_allclose(wide.mean[np.isin(model.ptype, [LINE, PORT_D])], 0.25)

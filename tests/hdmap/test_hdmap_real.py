@@ -1,8 +1,6 @@
-"""The model, fit and prior on the BEV world's real HD maps (SPEC 8 "real fixtures"): every train map
-fits with a measured IoU floor; the prior regressed from them is sane on the val / heldout maps."""
-
-import subprocess
-import sys
+"""The model, fit and prior on the BEV world's real HD maps (thesis 4.3.1, 4.3.3; real fixtures): every
+train map fits with a measured IoU floor; the prior regressed from them is sane on the val / heldout maps;
+the evaluate task fits a missing prior file with the train task."""
 
 import numpy as np
 import pytest
@@ -12,8 +10,10 @@ from src.maps.hd_to_sd import derive_sd_map
 from src.runtime.maplite2.hdmap.fit import fit_hd_map, road_region_iou
 from src.runtime.maplite2.hdmap.prior import MapLitePrior, fit_prior
 from src.runtime.maplite2.hdmap.render import render
-from tests.hdmap.conftest import OTHER_MAPS, ROOT, TRAIN_MAPS, need
+from tests.helpers.paths import need
+from tests.helpers.real_maps import OTHER_MAPS, TRAIN_MAPS
 
+pytestmark = pytest.mark.slow      # fits every real map (several seeds) and runs the train task
 # measured (perturb_m 8, seeds 0-3, 0.5 m cells): Karlsruhe 0.902-0.914, A9 0.996-0.998
 IOU_FLOOR = {"lanelet2_karlsruhe_mapping_example": 0.88, "DEU_A9-3_1_T-1": 0.98}
 
@@ -45,14 +45,17 @@ def test_prior_from_train_maps_is_sane_on_unseen_maps(train_fits):
         assert road_region_iou(hd, render(model)) > 0.88, name
 
 
-def test_train_py_fits_and_saves_the_prior(tmp_path):
-    out = tmp_path / "prior.json"
-    cmd = [sys.executable, "train.py", "model=maplite_prior", "model.fit.seeds=[0]", f"model.fit.out={out}",
-           "model.fit.report={}", f"hydra.run.dir={tmp_path}/run", f"paths.log_dir={tmp_path}/logs"]
+def test_a_missing_prior_is_fitted_by_the_train_task(tmp_path, capsys):
+    """src.tasks.requirements.ensure_prior: `train.py model=maplite_prior` (composed and run in
+    process) writes the missing file; a file in place is read as it is."""
+    from src.tasks.requirements import ensure_prior
+
     for p in TRAIN_MAPS.values():
         need(p)
-    result = subprocess.run(cmd, check=False, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    out = tmp_path / "prior.json"
+    assert ensure_prior(out, ["model.fit.seeds=[0]", "model.fit.report={}", f"paths.log_dir={tmp_path}/logs"]) == out
     prior = MapLitePrior.load(out)
     assert sorted(prior.provenance["train_maps"]) == sorted(TRAIN_MAPS)
-    assert "fit_iou.train.lanelet2_karlsruhe_mapping_example" in result.stdout
+    assert "fit_iou.train.lanelet2_karlsruhe_mapping_example" in capsys.readouterr().out
+    written = out.stat().st_mtime_ns
+    assert ensure_prior(out) == out and out.stat().st_mtime_ns == written

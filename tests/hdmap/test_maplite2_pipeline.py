@@ -2,7 +2,7 @@
 drive through the crossroads fixture (lidar points on the ground, intensity per ground-truth class)
 run end to end with oracle labels improves the map over the MapLite prior; the same with a tiny
 exported ONNX segmenter runs without error; the SDT channel agrees with the BEV world's; every fault
-of issue 7 gives its defined status and leaves the map as it was."""
+gives its defined status and leaves the map as it was (ARCHITECTURE.md, Errors and safety)."""
 
 import numpy as np
 import pytest
@@ -17,7 +17,7 @@ from src.maps.hd_raster import (
 )
 from src.maps.hd_to_sd import derive_sd_map
 from src.maps.sd_map import SDEdge, SDMap, SDNode
-from src.runtime.maplite2.hdmap import estimator as hdmap_estimator
+from src.runtime.maplite2.hdmap.estimator import problems as hdmap_estimator
 from src.runtime.maplite2.hdmap.fit import fit_hd_map
 from src.runtime.maplite2.hdmap.prior import fit_prior
 from src.runtime.maplite2.hdmap.render import render
@@ -30,7 +30,8 @@ from src.runtime.maplite2.pipeline import (
     PipelineParams,
     load_pipeline_params,
 )
-from tests.hdmap.conftest import ARM_R1, ROOT
+from tests.helpers.hd_maps import ARM_R1, crossroads_map
+from tests.helpers.paths import ROOT
 
 RES = 0.4
 PARAMS = {"grid_m": 51.2, "resolutions": [0.4, 0.8], "accumulate_s": 4.0, "max_scans": 8}
@@ -42,9 +43,7 @@ PATH_Y = -1.75
 @pytest.fixture(scope="module")
 def scene():
     """The crossroads HD map, its SD map off by up to 2 m, and a MapLite prior fitted on three other SD seeds."""
-    from tests.hdmap import conftest
-
-    hd = conftest.crossroads.__wrapped__()
+    hd = crossroads_map()
     prior = fit_prior([fit_hd_map(hd, derive_sd_map(hd, 2.0, seed=s), iou_resolution_m=0) for s in (1, 2, 3)])
     return hd, derive_sd_map(hd, 2.0, seed=0), prior, LabelRasterizer(hd)
 

@@ -12,15 +12,11 @@ from src.runtime.maplite.planning.mission import (
     MissionFSM,
     manoeuvre,
 )
-from src.runtime.maplite.planning.route_planner import (
-    FastReplanner,
-    RoadGraph,
-    RouteError,
-    distance_to_path,
-    fast_update,
-    networkx_astar_length,
-)
-from tests.maplite.conftest import make_map
+from src.geometry.polyline import distance_to_polyline
+from src.runtime.maplite.planning.replanner import FastReplanner, fast_update
+from src.runtime.maplite.planning.road_graph import RoadGraph, RouteError
+from tests.helpers.networkx_reference import networkx_astar_length
+from tests.helpers.sd_maps import make_map
 
 
 def test_astar_known_answer_and_matches_networkx(grid_map):
@@ -97,7 +93,7 @@ def test_algorithm1_fast_update_and_deviation_replan(grid_map):
     for _ in range(3):
         dumb.step(goal, np.array([10.0, 0.0, 0.0]), np.zeros(3))
     assert dumb.stats["astar"] == 3
-    assert distance_to_path(np.array([50.0, 5.0]), np.array([[0.0, 0.0], [100.0, 0.0]])) == pytest.approx(5.0)
+    assert distance_to_polyline(np.array([50.0, 5.0]), np.array([[0.0, 0.0], [100.0, 0.0]])) == pytest.approx(5.0)
 
 
 def test_mission_fsm_sequence(grid_map):

@@ -1,4 +1,4 @@
-"""The synthetic BEV world (SPEC 4; thesis 4.3.2, 4.4.1): MapLite 2.0 perception frames {I, Z, R, G, B, SDT}
+"""The synthetic BEV world (thesis 4.3.2, 4.4.1): MapLite 2.0 perception frames {I, Z, R, G, B, SDT}
 with {background, road, intersection, lane_line} labels, rendered from real HD maps
 (``python simulate.py world=bev``).
 

@@ -13,13 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.sim.bev.raycast import _slab, cast
+from src.geometry.raycast import ray_box as _slab
+from src.sim.bev.raycast import cast
 from src.sim.bev.scene import Region, Scene
 
 
 @dataclass(frozen=True)
 class CameraParams:
-    width: int = 160                  # issue 5: small images keep the CPU cost low (thesis 1936 x 1216)
+    width: int = 160                  # ours: small images keep the CPU cost low (thesis 1936 x 1216)
     height: int = 120
     hfov_deg: float = 80.0            # ours: six 80-degree cameras overlap by ~20 degrees
     pitch_deg: float = 12.0           # ours: looking slightly down at the road

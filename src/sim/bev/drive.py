@@ -15,13 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from src.geometry.polyline import arc_length
 from src.maps.hd_map import HDMap
 from src.maps.sd_map import resample_polyline
 
 
 @dataclass(frozen=True)
 class DriveParams:
-    speed_mps: tuple[float, float] = (5.0, 15.0)   # issue 5
+    speed_mps: tuple[float, float] = (5.0, 15.0)   # ours: urban driving speeds
     before_s: float = 10.0                         # thesis 4.4.1: sequences begin 10 s before the intersection
     after_s: float = 5.0                           # thesis 4.4.1: and end 5 s after the exit
     free_drive_s: tuple[float, float] = (12.0, 20.0)  # ours: drives on maps without intersections
@@ -129,7 +130,7 @@ def _assemble(hd: HDMap, lanes: list[int], speed: float, seed: int) -> Drive:
     path, inside = np.concatenate(pts), np.concatenate(inside)
     keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-3])
     path, inside = path[keep], inside[keep]
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    s = arc_length(path)
     return Drive(path, s, inside, speed, lanes, seed)
 
 

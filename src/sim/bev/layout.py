@@ -1,4 +1,4 @@
-"""What the BEV world takes from an HD map: road surface, paint, curbs and drivable lanes (SPEC 4; thesis 4.3.1, 4.4.1).
+"""What the BEV world takes from an HD map: road surface, paint, curbs and drivable lanes (thesis 4.3.1, 4.4.1).
 
 ``MapLayout`` is the HD map reduced to the geometry the scene renders: road and intersection
 polygons (asphalt), painted lines with a dashed flag, road borders (curbs) and the lane centrelines

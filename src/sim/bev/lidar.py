@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.sim.bev.raycast import _slab, cast
+from src.geometry.raycast import ray_box as _slab
+from src.sim.bev.raycast import cast
 from src.sim.bev.scene import Region, Scene
 
 
@@ -26,7 +27,7 @@ class LidarParams:
     body_half: tuple[float, float, float] = (2.35, 0.93, 0.78)  # ours: 4.7 x 1.86 x 1.56 m car body
     body_center: tuple[float, float, float] = (-0.2, 0.0, 0.78)
     min_range_m: float = 1.0                     # ours
-    max_range_m: float = 70.0                    # issue 5: ~60-80 m
+    max_range_m: float = 70.0                    # ours: ~60-80 m
     range_noise_m: float = 0.02                  # ours: VLP-32C +-3 cm
     intensity_noise: float = 0.02                # ours
     gain_std: float = 0.05                       # ours: per-unit intensity calibration spread

@@ -1,4 +1,4 @@
-"""Ground materials of the BEV world and how a lidar and a camera see them (SPEC 4; thesis 4.3.2).
+"""Ground materials of the BEV world and how a lidar and a camera see them (thesis 4.3.2).
 
 Each material has a lidar reflectivity (near-infrared, so vegetation is bright and asphalt dark),
 an RGB albedo, a height offset above the terrain (curbs raise everything beside the road) and a

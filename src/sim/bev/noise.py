@@ -1,4 +1,4 @@
-"""World-anchored procedural fields for the BEV world (SPEC 4; thesis 4.3.2 BEV features).
+"""World-anchored procedural fields for the BEV world (thesis 4.3.2 BEV features).
 
 Every texture and the terrain are functions of world coordinates and a seed, not stored grids, so
 the scene regions rendered for different sequences of one map agree wherever they overlap, and the

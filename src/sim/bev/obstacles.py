@@ -1,4 +1,4 @@
-"""Occluding objects of the BEV world, drawn per map and seed (SPEC 4 "occlusion by vehicles"; thesis 4.3.2, 4.4.2).
+"""Occluding objects of the BEV world, drawn per map and seed (occlusion by vehicles; thesis 4.3.2, 4.4.2).
 
 All objects are yaw-oriented boxes (the ray caster's one primitive): parked cars along the road
 borders (kept clear of every lane centreline so the ego vehicle never drives through one), and off

@@ -9,10 +9,10 @@ of its two training maps only one has intersections. This module turns real SD r
    windows at least ``min_separation`` x crop_m apart, up to ``crops_per_source`` per extract;
    a window needs ``min_intersections``); edges crossing the window border are cut there (new
    terminals), joints re-merged, the largest connected component kept;
-   Optionally (``wide_prob`` > 0) ways of the ``wide_classes`` with the OSM default lane count
-   (1+1, or 1 one-way: most OSM ways carry no lanes tag) get 2 lanes per direction with that
-   probability, drawn per OSM way id, so a map also has lane lines between lanes of one direction
-   (painted dashed by the world, src.sim.bev.layout) as the real maps do;
+   Ways of the ``wide_classes`` with the OSM default lane count (1+1, or 1 one-way: most OSM
+   ways carry no lanes tag) get 2 lanes per direction with probability ``wide_prob`` (0: off),
+   drawn per OSM way id, so a map also has lane lines between lanes of one direction (painted
+   dashed by the world, src.sim.bev.layout) as the real maps do;
 2. model: the SD-relative HD map model M_HD = {M_SD, Theta} of the crop (thesis 4.3.1,
    src.runtime.maplite2.hdmap.model) with the MapLite prior's means and variances (thesis 4.3.3,
    src.runtime.maplite2.hdmap.prior; fitted on the BEV world's train maps only, so nothing of the
@@ -70,7 +70,7 @@ DEFAULT_HIGHWAYS = tuple(sorted(DRIVABLE - {"service"}))
 @dataclass(frozen=True)
 class SynthParams:
     crop_m: float = 300.0                 # ours: window side (Karlsruhe's train map is ~400 x 300 m)
-    crops_per_source: int = 3             # ours
+    crops_per_source: int = 6             # ours: windows per extract at most
     min_intersections: int = 4            # ours: a window with fewer junctions is not worth rendering
     min_separation: float = 0.8           # ours: window centres at least this x crop_m apart
     min_edge_m: float = 5.0               # ours: pieces cut at the window border shorter than this are dropped
@@ -83,8 +83,10 @@ class SynthParams:
     port_a_max_rad: float = 0.35          # ours: ~20 deg
     clear_ports: bool = False             # ours: raise port distances clear of the other arms (clear_ports; off:
                                           # held-out intersection up, road and lane lines down, experiments/README)
-    wide_classes: tuple = ()              # ours: highway classes whose 1+1 / 1 lane ways may be widened ...
-    wide_prob: float = 0.0                # ... to 2+2 / 2 lanes with this probability per OSM way (module doc)
+    wide_classes: tuple = ("primary", "secondary", "tertiary")   # ours: highway classes whose 1+1 / 1 lane
+    wide_prob: float = 1.0                # ways are widened to 2+2 / 2 lanes with this probability per OSM way
+                                          # (module doc; 0 keeps OSM's lane counts: lane-line IoU down,
+                                          # configs/world/bev_osm.yaml)
 
 
 def _params(values: dict | None) -> SynthParams:
@@ -388,12 +390,11 @@ def generate_world(osm_maps: dict, maps: dict, split: dict, seed: int = 0, progr
     """``python simulate.py world=bev_osm``: synthesise the OSM HD maps (``osm_maps`` = synthesise's
     arguments) and render the BEV world (src.sim.bev.world.generate) with them appended to the
     train split; val and held-out stay as configured (same maps, seeds and frames). Maps rewritten
-    (new settings or prior) re-render the world. A missing prior file is fitted first
-    (src.tasks.prior_file)."""
+    (new settings or prior) re-render the world. The prior file ``osm_maps["prior"]`` is read as
+    it is (its error names `python train.py model=maplite_prior`); the simulate task fits it first
+    when it is missing (src/tasks/requirements.py)."""
     from src.sim.bev.world import generate
-    from src.tasks.prior_file import ensure_prior
 
-    ensure_prior(osm_maps["prior"])
     man = synthesise(seed=seed, **osm_maps)
     root = Path(osm_maps["root"])
     extra = {m["name"]: str(root / m["file"]) for m in man["maps"]}

@@ -1,4 +1,4 @@
-"""Ray casting against the BEV world's ground raster and obstacle boxes (SPEC 4; thesis 4.3.2 occlusion).
+"""Ray casting against the BEV world's ground raster and obstacle boxes (thesis 4.3.2, occlusion).
 
 ``cast(region, obstacles, origin, d, t_min, t_max, rng)`` returns per ray the first hit distance
 (inf for none), the obstacle hit (-1 = ground) and the hit surface's normal. The ground is found by
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from src.geometry.raycast import azimuth_sector, ray_box
 from src.sim.bev.obstacles import Obstacles
 from src.sim.bev.scene import Region
-from src.sim.lidar.raycast import _sector   # azimuth-sector lookup shared with the lidar world
 
 
 def ground_hits(region: Region, origin: np.ndarray, d: np.ndarray, t_min: float, t_max: float, samples: int = 32,
@@ -55,26 +55,6 @@ def ground_hits(region: Region, origin: np.ndarray, d: np.ndarray, t_min: float,
     return t
 
 
-def _slab(o: np.ndarray, d: np.ndarray, c: np.ndarray, half: np.ndarray, yaw: float):
-    """Entry distance and local face axis (0, 1, 2) and sign of rays hitting one yaw-oriented box."""
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    rot = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]])   # world -> box
-    ol = rot @ (o - c)
-    dl = d @ rot.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / dl
-        t1 = (-half - ol) * inv
-        t2 = (half - ol) * inv
-    tmin = np.minimum(t1, t2)
-    tmin = np.where(np.isnan(tmin), -np.inf, tmin)
-    tn = tmin.max(axis=1)
-    tf = np.nanmin(np.maximum(t1, t2), axis=1)
-    axis = tmin.argmax(axis=1)
-    sign = -np.sign(dl[np.arange(len(dl)), axis])
-    hit = (tn <= tf) & (tn > 0)
-    return np.where(hit, tn, np.inf), axis, sign, rot
-
-
 def cast(region: Region, obstacles: Obstacles, origin: np.ndarray, d: np.ndarray, t_min: float, t_max: float,
          rng: np.random.Generator):
     """First hits of rays ``origin + t d`` (world, d unit): (t, obstacle index or -1, normal (n, 3))."""
@@ -103,13 +83,13 @@ def cast(region: Region, obstacles: Obstacles, origin: np.ndarray, d: np.ndarray
     for j in np.flatnonzero(inside):
         i = cand[j]
         c, half = c_all[j], h_all[j]
-        idx = order[_sector(az_sorted, float(centre_az[j]), float(half_az[j]))]
+        idx = order[azimuth_sector(az_sorted, float(centre_az[j]), float(half_az[j]))]
         # rays already stopped before the box can start, or rising and already above its top there
         above = (slope[idx] >= 0) & (origin[2] + near_edge[j] * slope[idx] > top[j])
         idx = idx[(t[idx] > near_edge[j]) & ~above]
         if len(idx) == 0:
             continue
-        tb, axis, sign, rot = _slab(origin, d[idx], c, half, float(obstacles.yaw[i]))
+        tb, axis, sign, rot = ray_box(origin, d[idx], c, half, float(obstacles.yaw[i]))
         if obstacles.porosity[i] > 0:
             tb[rng.random(len(idx)) < obstacles.porosity[i]] = np.inf
         closer = tb < t[idx]

@@ -1,4 +1,4 @@
-"""The BEV world's scene built from a real HD map: ground materials, height and obstacles (SPEC 4; thesis 4.3.2, 4.4.1).
+"""The BEV world's scene built from a real HD map: ground materials, height and obstacles (thesis 4.3.2, 4.4.1).
 
 ``Scene`` (one per map and seed) holds the map layout, the terrain and the obstacles. The ground
 is rasterised on demand for a rectangle (``Scene.region``) at ``cell_m``: a material raster
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from src.geometry.polyline import arc_length
 from src.maps.hd_map import HDMap
 from src.maps.sd_map import resample_polyline
 from src.sim.bev import materials as M
@@ -27,7 +28,7 @@ from src.sim.bev.obstacles import Obstacles, parked_cars, roadside_objects
 class SceneParams:
     cell_m: float = 0.1                     # ours: ground raster cell (paint is ~0.15 m wide)
     terrain_amplitude_m: float = 2.0        # ours: gentle rolling terrain (grades of ~2-3 %)
-    curb_height_m: tuple[float, float] = (0.12, 0.15)   # issue 5: curb step along road borders
+    curb_height_m: tuple[float, float] = (0.12, 0.15)   # ours: curb step along road borders
     sidewalk_width_m: tuple[float, float] = (1.5, 3.5)  # ours
     sidewalk_share: float = 0.55            # ours: share of road edge with a sidewalk (else verge)
     line_width_m: float = 0.2               # ours: lane lines are 0.12 (thin) to 0.3 m (thick) wide
@@ -80,10 +81,6 @@ class Region:
         c = np.clip((x - self.origin[0]) * inv, 0, w - 1).astype(np.intp)
         r = np.clip((y - self.origin[1]) * inv, 0, h - 1).astype(np.intp)
         return self._flat.take(r * w + c)
-
-    def material_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        r, c, _ = self.index(x, y)
-        return self.material[r, c]
 
     def reflectivity_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         r, c, _ = self.index(x, y)
@@ -201,7 +198,7 @@ class Scene:
     def _dashes(self, poly: np.ndarray) -> list[np.ndarray]:
         dash, gap = self.params.dash_m
         pts = resample_polyline(poly, 0.25)
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        s = arc_length(pts)
         on = (s % (dash + gap)) < dash
         out, start = [], None
         for i, flag in enumerate(on):

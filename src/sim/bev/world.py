@@ -1,11 +1,13 @@
-"""`python simulate.py world=bev`: the BEV segmentation dataset rendered from real HD maps (SPEC 4; thesis 4.3.2, 4.4.1).
+"""`python simulate.py world=bev`: the BEV segmentation dataset rendered from real HD maps (thesis 4.3.2, 4.4.1).
 
 For every map of the split lists: build the scene (scene.py), plan drives through its
 intersections (drive.py), and along each drive scan the four lidars and render the six cameras
 every ``scan_period_s``; the real runtime projection (src.runtime.maplite2.bev.projection.BevAccumulator)
 paints each scan once and grids the last ``accumulate_s`` of scans at every frame pose. Each frame
-gets the SDT channel from the map's derived, OSM-like perturbed SD map (sdt.py) and labels from
-the HD map (src.maps.hd_raster, one polygon per fill), 255 where the BEV has no lidar data. Written through
+gets the SDT channel from the map's derived, OSM-like perturbed SD map (the car's own
+src.runtime.maplite2.bev.sdt.sd_distance_channel, so the segmenter trains on exactly the channel
+the car computes) and labels from the HD map (src.maps.hd_raster, one polygon per fill), 255 where
+the BEV has no lidar data. Written through
 src.data.bev.frames.BevDatasetWriter; a complete dataset made with the same generator settings is
 not rewritten.
 """
@@ -33,12 +35,12 @@ from src.maps.hd_map import HDMap
 from src.maps.hd_raster import LabelRasterizer
 from src.maps.hd_to_sd import derive_sd_map
 from src.runtime.maplite2.bev.projection import BevAccumulator, BevGridSpec, CameraModel
+from src.runtime.maplite2.bev.sdt import sd_distance_channel
 from src.sim.bev.cameras import CameraParams, CameraRig
 from src.sim.bev.drive import DriveParams, frame_indices, plan_drives
 from src.sim.bev.layout import assume_markings
 from src.sim.bev.lidar import LidarParams, LidarRig
 from src.sim.bev.scene import Region, Scene, SceneParams
-from src.sim.bev.sdt import sd_distance
 
 GENERATOR_VERSION = 4   # bump when the rendering changes, so datasets made by older code are redone
 
@@ -46,13 +48,13 @@ GENERATOR_VERSION = 4   # bump when the rendering changes, so datasets made by o
 @dataclass(frozen=True)
 class FrameParams:
     grid_m: float = 51.2                    # ours: 256 x 256 cells at 0.2 m
-    resolutions: tuple = (0.2, 0.4, 0.8)    # thesis 4.3.2 "several resolutions"; finest 0.2 m (issue 5)
+    resolutions: tuple = (0.2, 0.4, 0.8)    # thesis 4.3.2 "several resolutions"; finest 0.2 m (ours)
     scan_period_s: float = 0.5              # ours: one revolution of all four lidars every 0.5 s (CPU-sized)
     accumulate_s: float = 4.0               # thesis 4.3.2 / 4.4.1: four seconds of data per frame
     frame_every_s: float = 1.5              # ours: thesis frames are at 10 Hz; 1.5 s keeps frames distinct
     near_intersection_m: float = 30.0       # ours: frames twice as dense within this of an intersection
     sdt_clip_m: float = 20.0                # ours: above the ~10 m SD error so the offset stays visible
-    perturb_m: float = 8.0                  # thesis 4.3.1: OSM errors up to ~10 m (SPEC 4)
+    perturb_m: float = 8.0                  # thesis 4.3.1: OSM errors up to ~10 m
     region_margin_m: float = 45.0           # ours: ground rendered this far around a drive (>= half grid diagonal)
     assume_markings: bool = True            # ours: paint (and label) lines between lanes of maps that carry none
 
@@ -133,7 +135,7 @@ class FrameMaker:
         ch = np.empty((len(CHANNELS),) + spec.shape, np.float32)
         ch[0:2] = f.channels[0:2]
         ch[2:5] = f.channels[2:5] / 255.0
-        ch[5] = sd_distance(self.sd, x, y, yaw, spec, self.fp.sdt_clip_m)
+        ch[5] = sd_distance_channel(self.sd, (x, y, yaw), spec, self.fp.sdt_clip_m)
         lab = self.labeller.labels(np.array([x, y]), yaw, spec.shape, spec.resolution)
         lab[np.isnan(ch[0]) & np.isnan(ch[1])] = IGNORE_INDEX
         return ch, lab
@@ -185,19 +187,19 @@ def _stats(labels: np.ndarray, bev: np.ndarray) -> dict:
             "counts": counts}
 
 
-def generate(root: str, maps: dict, split: dict, size: str = "default", sizes: dict | None = None, seed: int = 0,
+def generate(root: str, maps: dict, split: dict, sizes: dict, size: str = "default", seed: int = 0,
              overwrite: bool = False, workers: int = 1, progress: bool = True, scene: dict | None = None,
              lidar: dict | None = None, cameras: dict | None = None, drive: dict | None = None,
              frame: dict | None = None, extra_train: dict | None = None) -> dict:
     """Render and write the dataset; returns the summary simulate.py prints.
 
     ``maps``: {name: HD map path}; ``split``: {train|val|heldout: [names]}; ``sizes``: {preset:
-    {drives: {split: drives per map}, frame: {...FrameParams overrides}}}, ``size`` picks one.
+    {drives: {split: drives per map}, frame: {...FrameParams overrides}}} (configs/world/bev.yaml is
+    their only source), ``size`` picks one.
     ``extra_train``: {name: HD map path} added to the train split after every split map, so the
     split maps keep their seeds (and frames) (src.sim.bev.osm_hd_maps; None: none).
     """
     t0 = time.time()
-    sizes = sizes or {"default": {"drives": {"train": 4, "val": 2, "heldout": 2}}}
     if size not in sizes:
         raise ValueError(f"world=bev: size {size!r}; expected one of {sorted(sizes)}")
     preset = sizes[size]

@@ -1,4 +1,4 @@
-"""`python simulate.py world=lidar`: the synthetic lidar road-segmentation dataset (SPEC 4; thesis 3.3.2, 3.4.2).
+"""`python simulate.py world=lidar`: the synthetic lidar road-segmentation dataset (thesis 3.3.2, 3.4.2).
 
 Writes, under ``root``::
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import os
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -28,16 +28,9 @@ from src.data.lidar.pcd import write_scan_pcd
 from src.sim.lidar.scan import render_scan
 from src.sim.lidar.scene import SCENE_KINDS, SceneParams, draw_scene
 from src.sim.lidar.sensor import SensorParams, draw_lasers
+from src.utils.config import from_mapping
 
 SPLITS = ("train", "val", "test")
-
-
-def _params(cls, values: dict | None):
-    values = dict(values or {})
-    unknown = set(values) - set(cls.__dataclass_fields__)
-    if unknown:
-        raise ValueError(f"{cls.__name__}: unknown parameter(s) {sorted(unknown)}")
-    return replace(cls(), **{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
 def _render_one(job):
@@ -58,7 +51,8 @@ def generate_dataset(root: str, n_train: int = 40, n_val: int = 10, n_test: int 
                      progress: bool = True) -> dict:
     """Render and write the dataset; returns a summary dict (what simulate.py prints)."""
     root_p = Path(root)
-    scene_p, sensor_p = _params(SceneParams, scene), _params(SensorParams, sensor)
+    scene_p = from_mapping(SceneParams, scene, "configs/world/lidar.yaml: scene")
+    sensor_p = from_mapping(SensorParams, sensor, "configs/world/lidar.yaml: sensor")
     counts = {"train": int(n_train), "val": int(n_val), "test": int(n_test)}
     manifest = {"world": "lidar", "seed": int(seed), "counts": counts, "scene": asdict(scene_p),
                 "sensor": asdict(sensor_p)}

@@ -1,4 +1,4 @@
-"""Ray casting against a scene's height field and primitives (SPEC 4; thesis 3.3.2).
+"""Ray casting against a scene's height field and primitives (thesis 3.3.2).
 
 ``cast`` returns, for each ray, the first hit distance (inf for none), its SemanticKITTI class,
 reflectivity and the cosine of the incidence angle. The ground is found by marching the ray at
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from src.geometry.raycast import azimuth_sector, ray_box
 from src.sim.lidar.scene import UNLABELED, Primitive, Scene
 
 
@@ -71,39 +72,12 @@ def _cylinder(o, d, base, r, h):
     return t
 
 
-def _box(o, d, c, half, yaw):
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    rot = np.array([[cy, sy, 0], [-sy, cy, 0], [0, 0, 1]])  # world -> box
-    ol = rot @ (o - c)
-    dl = d @ rot.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / dl
-        t1 = (-half - ol) * inv
-        t2 = (half - ol) * inv
-    tn = np.nanmax(np.minimum(t1, t2), axis=1)
-    tf = np.nanmin(np.maximum(t1, t2), axis=1)
-    return np.where((tn <= tf) & (tn > 0), tn, np.inf)
-
-
 def _primitive(o, d, prim: Primitive):
     if prim.kind == "sphere":
         return _sphere(o, d, prim.center, prim.size[0])
     if prim.kind == "cylinder":
         return _cylinder(o, d, prim.center, prim.size[0], prim.size[1])
-    return _box(o, d, prim.center, prim.size, prim.yaw)
-
-
-def _sector(az_sorted: np.ndarray, centre: float, half: float) -> np.ndarray:
-    """Positions in ``az_sorted`` within ``half`` of ``centre`` (wrapping at +-pi)."""
-    if half >= np.pi:
-        return np.arange(len(az_sorted))
-    lo, hi = centre - half, centre + half
-    parts = [np.arange(np.searchsorted(az_sorted, max(lo, -np.pi)), np.searchsorted(az_sorted, min(hi, np.pi)))]
-    if lo < -np.pi:
-        parts.append(np.arange(np.searchsorted(az_sorted, lo + 2 * np.pi), len(az_sorted)))
-    if hi > np.pi:
-        parts.append(np.arange(0, np.searchsorted(az_sorted, hi - 2 * np.pi)))
-    return np.concatenate(parts)
+    return ray_box(o, d, prim.center, prim.size, prim.yaw)[0]
 
 
 def cast(scene: Scene, origin: np.ndarray, d: np.ndarray, t_min: float, t_max: float, rng: np.random.Generator):
@@ -132,7 +106,7 @@ def cast(scene: Scene, origin: np.ndarray, d: np.ndarray, t_min: float, t_max: f
             continue
         radius = float(np.hypot(*prim.size[:2])) if prim.kind == "box" else float(prim.size[0])
         half = np.pi if dist <= radius + 0.5 else np.arcsin(min((radius + 0.3) / dist, 1.0)) + 0.01
-        idx = order[_sector(az_sorted, float(np.arctan2(rel[1], rel[0])), half)]
+        idx = order[azimuth_sector(az_sorted, float(np.arctan2(rel[1], rel[0])), half)]
         if len(idx) == 0:
             continue
         tp = _primitive(origin, d[idx], prim)

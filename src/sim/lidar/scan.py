@@ -1,4 +1,4 @@
-"""Render one HDL-64 revolution of a scene: pose, hits, range noise, intensity, non-returns (SPEC 4; thesis 3.3.2).
+"""Render one HDL-64 revolution of a scene: pose, hits, range noise, intensity, non-returns (thesis 3.3.2).
 
 The vehicle stands in a lane at a random place along the road, pitched with the road grade and
 yawed with its heading; rays are cast in the world and the returns expressed in the sensor frame

@@ -1,4 +1,4 @@
-"""Procedural road scenes for the lidar world: terrain, road, shoulders, curbs, markings, objects (SPEC 4; thesis 3.3.2, 3.4.2).
+"""Procedural road scenes for the lidar world: terrain, road, shoulders, curbs, markings, objects (thesis 3.3.2, 3.4.2).
 
 A scene is a road along world +x with a gently curving centreline ``y = c(x)``, longitudinal grade
 and terrain undulation. Three kinds, drawn per scene: ``rural`` (unmarked asphalt, gravel

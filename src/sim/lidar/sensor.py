@@ -1,4 +1,4 @@
-"""An HDL-64-like spinning lidar: 64 lasers with their own elevation, intensity bias and noise (SPEC 4; thesis 3.3.2).
+"""An HDL-64-like spinning lidar: 64 lasers with their own elevation, intensity bias and noise (thesis 3.3.2).
 
 The thesis's car carries a Velodyne HDL-64; its per-laser differences are why laser id is one of
 the five SVM features (3.3.2). ``SensorParams`` holds the nominal sensor; ``draw_lasers`` draws one

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from src.runtime.maplite.planning.route_planner import Route, project_progress  # noqa: F401 - re-exported
+from src.runtime.maplite.planning.road_graph import Route, project_progress
 
 WAIT_GOAL, DRIVE, INTERSECTION, ARRIVED, STOPPED = "WAIT_GOAL", "DRIVE", "INTERSECTION", "ARRIVED", "STOPPED"
 

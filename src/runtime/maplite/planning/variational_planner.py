@@ -20,7 +20,7 @@ distance squared would instead be zero on the road edge, so J_d uses d_c(x) = ma
 (ours): zero for points at least r_c inside the road, quadratic towards and beyond its edge.
 W_q = (8, 0.2, 0.5) (ours) weighs J_d well above J_kappa: with (2, 0.2, 1) the spline traded
 clearance for curvature and cut sharp junction corners to within 0.1-0.3 m of the road's inner
-edge (issue 6's road departures); J_d is a mean over k samples, so a few samples near the corner
+edge (road departures in the closed-loop runs, 3.4.4); J_d is a mean over k samples, so a few samples near the corner
 weigh little unless W_q's first entry is large.
 
 Road free space (ours): road/off-road point counts are histogrammed on the grid and smoothed; a
@@ -39,6 +39,8 @@ import numpy as np
 from scipy.interpolate import BSpline
 from scipy.ndimage import distance_transform_edt, gaussian_filter, label
 from scipy.optimize import minimize
+
+from src.geometry.polyline import arc_length, point_at
 
 
 @dataclass
@@ -130,7 +132,7 @@ def clip_reference(ref: np.ndarray, max_range: float) -> np.ndarray:
     r = np.linalg.norm(ref, axis=1)
     i0 = int(np.argmin(r))
     if r[i0] > max_range:
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(ref[i0:], axis=0), axis=1))])
+        s = arc_length(ref[i0:])
         j = i0 + min(int(np.searchsorted(s, max_range)), len(s) - 1)
         far = ref[j] * (max_range / max(r[j], 1e-9))
         near = ref[i0] * (max_range / r[i0])
@@ -205,9 +207,9 @@ class VariationalPlanner:
         gd = float(np.linalg.norm(goal))
         head = np.array([[0.0, 0.0], [gd / (n - 1), 0.0]])
         # initial guess: interior control points on the reference (its shape carries the turn)
-        s_ref = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(ref, axis=0), axis=1))])
+        s_ref = arc_length(ref)
         frac = np.linspace(0, 1, n)[2:-1]
-        init = np.stack([np.interp(frac * s_ref[-1], s_ref, ref[:, 0]), np.interp(frac * s_ref[-1], s_ref, ref[:, 1])], 1)
+        init = point_at(ref, s_ref, frac * s_ref[-1])
         w = np.asarray(self.p.w_q, dtype=float)
         res = minimize(self._fun_grad, init.ravel(), args=(head, goal, grid, w), jac=True, method="L-BFGS-B",
                        options={"maxiter": self.p.max_iter, "maxfun": self.p.max_fun, "ftol": 1e-5})

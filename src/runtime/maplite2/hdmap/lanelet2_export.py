@@ -1,5 +1,5 @@
-"""Export the HD map model M_HD = {M_SD, Theta} (thesis 4.3.1) as a Lanelet2 OSM map (SPEC 7: the
-online HD map for Autoware-style stacks; issue 7 item 6).
+"""Export the HD map model M_HD = {M_SD, Theta} (thesis 4.3.1) as a Lanelet2 OSM map (beyond the
+thesis: the online HD map for Autoware-style stacks).
 
 Any Theta (the MapLite prior, a posterior of src.runtime.maplite2.hdmap.estimator, a fit) is rendered by
 src.runtime.maplite2.hdmap.render and written as:
@@ -54,14 +54,16 @@ from pathlib import Path
 import numpy as np
 from scipy.cluster.hierarchy import DisjointSet
 
+from src.geometry.polyline import rot90, unit
+from src.geometry.utm import utm_epsg, utm_to_lonlat
 from src.runtime.maplite2.hdmap.model import TYPES, HDMapModel, HDModelError
 from src.runtime.maplite2.hdmap.render import render
-from src.geometry.utm import utm_epsg, utm_to_lonlat
 
 STRAIGHT_DEG = 30.0                    # ours: heading change below which a connector is "straight"
 BEZIER_HANDLE = 0.4                    # ours: Bezier handle length / chord (0.39 ~ a quarter circle)
 CONNECTOR_STEP_M = 1.0                 # ours: point spacing along intersection lanelet bounds
 NOMINAL_ORIGIN_LATLON = (49.0, 9.0)    # ours: where an SD map without geo-reference is placed (UTM 32N)
+UNIT_EPS = 1e-9                        # ours: a direction shorter than this is kept as it is (not normalised)
 
 LANELET_TAGS = {"type": "lanelet", "subtype": "road", "location": "urban", "one_way": "yes"}
 
@@ -156,15 +158,6 @@ def edge_boundaries(model: HDMapModel, theta: np.ndarray) -> dict[int, list[np.n
     return out
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 1e-9, n, 1.0)
-
-
-def _left(v: np.ndarray) -> np.ndarray:
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
-
-
 def turn_direction(d_in: np.ndarray, d_out: np.ndarray) -> str:
     ang = np.degrees(np.arctan2(d_in[0] * d_out[1] - d_in[1] * d_out[0], d_in @ d_out))
     if abs(ang) <= STRAIGHT_DEG:
@@ -200,8 +193,8 @@ def connector_bounds(a_left, a_right, d_in, b_left, b_right, d_out, shape: str =
     if shape != "offset":
         raise ValueError(f"shape: {shape!r}; expected one of {CONNECTOR_SHAPES}")
     centre, deriv = _bezier(a_c, d_in, b_c, d_out, n)
-    normal = _left(_unit(deriv))
-    normal[0], normal[-1] = _left(_unit(d_in)), _left(_unit(d_out))
+    normal = rot90(unit(deriv, UNIT_EPS))
+    normal[0], normal[-1] = rot90(unit(d_in, UNIT_EPS)), rot90(unit(d_out, UNIT_EPS))
     u = np.linspace(0.0, 1.0, n)[:, None]
     out = []
     for p0, p1 in ((a_left, b_left), (a_right, b_right)):
@@ -301,8 +294,8 @@ class _Plan:
         d = []
         for ref in (lane.left, lane.right):
             p = self.side(ref)[0]
-            d.append(_unit(p[-1] - p[-2]) if at_end else _unit(p[1] - p[0]))
-        return _unit(d[0] + d[1])
+            d.append(unit(p[-1] - p[-2], UNIT_EPS) if at_end else unit(p[1] - p[0], UNIT_EPS))
+        return unit(d[0] + d[1], UNIT_EPS)
 
 
 def _plan(model: HDMapModel, bounds: dict[int, list[np.ndarray]]) -> tuple[_Plan, int]:

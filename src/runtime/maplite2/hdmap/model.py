@@ -37,7 +37,7 @@ road boundaries). Two modes:
 - global (the default, ``corner_params=False``): ``corner_round`` is one model constant, not in
   Theta, shared by every corner (the MapLite prior fits it, src.runtime.maplite2.hdmap.prior; the
   estimator never moves it);
-- per corner (``corner_params=True``, ours, beyond the thesis, issue 7): Theta gets one
+- per corner (``corner_params=True``, ours, beyond the thesis): Theta gets one
   parameter of type ``corner`` per pair of consecutive ports (counter-clockwise) of each
   intersection of >= 3 ports, appended after every other parameter (so the other types keep their
   indices), bounded to [0, ``CORNER_K_MAX``] when rendered. ``corners`` lists them; their feature
@@ -56,8 +56,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from src.maps.sd_map import SDMap
 from src.geometry import se2
+from src.geometry.polyline import PolylineFrame, rot90, unit
+from src.maps.sd_map import SDMap
 
 KNOT_DIST_M = 5.0          # ours: thesis 4.3.1 names knot_dist without a value
 TANGENT_HALF_M = 1.0       # ours: half window of the knot tangent (smooths OSM vertices)
@@ -79,43 +80,6 @@ TYPE_UNIT = {"rb": "m", "lb": "m", "line": "m", "port_d": "m", "port_a": "rad", 
 
 class HDModelError(ValueError):
     """Bad input to the HD map model: names the edge / node / field and the expected form."""
-
-
-def _rot90(v: np.ndarray) -> np.ndarray:
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 1e-12, n, 1.0)
-
-
-class EdgeFrame:
-    """Arc-length access to one SD polyline: points, tangents and normals at any s (clipped to [0, L])."""
-
-    def __init__(self, polyline: np.ndarray):
-        p = np.asarray(polyline, float)
-        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        keep = np.concatenate([[True], seg > 1e-9])
-        self.p = p[keep]
-        self.cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.p, axis=0), axis=1))])
-        self.length = float(self.cum[-1])
-
-    def point(self, s) -> np.ndarray:
-        s = np.clip(np.asarray(s, float), 0.0, self.length)
-        return np.stack([np.interp(s, self.cum, self.p[:, 0]), np.interp(s, self.cum, self.p[:, 1])], axis=-1)
-
-    def tangent(self, s, half: float = TANGENT_HALF_M) -> np.ndarray:
-        s = np.asarray(s, float)
-        h = min(half, 0.5 * self.length)
-        a = np.clip(s - h, 0.0, self.length)
-        b = np.clip(s + h, 0.0, self.length)
-        b = np.where(b - a < 1e-9, np.minimum(a + 1e-3, self.length), b)
-        a = np.where(b - a < 1e-9, b - 1e-3, a)
-        return _unit(self.point(b) - self.point(a))
-
-    def normal(self, s, half: float = TANGENT_HALF_M) -> np.ndarray:
-        return _rot90(self.tangent(s, half))
 
 
 @dataclass
@@ -215,7 +179,7 @@ class HDMapModel:
         self.knot_dist = float(knot_dist)
         self.degree = sd.degree()
         lane_counts = dict(lane_counts or {})
-        self.frames = {e.id: EdgeFrame(e.polyline) for e in sd.edges}
+        self.frames = {e.id: PolylineFrame(e.polyline, TANGENT_HALF_M) for e in sd.edges}
 
         counts = {}
         for e in sd.edges:
@@ -336,9 +300,9 @@ class HDMapModel:
             to = fo.tangent(0.0 if o.u == node else fo.length)
             # orient the other tangent along this edge's direction through the joint
             along = (o.u == node) == (k_end == -1)
-            t = _unit(t + (to if along else -to))
+            t = unit(t + (to if along else -to))
             break
-        return _rot90(t)
+        return rot90(t)
 
     def port_bearing(self, port: Port) -> float:
         """Outward SD bearing (rad) of ``port``: from its node to the point PORT_DIRECTION_M along its edge."""
@@ -438,9 +402,9 @@ class HDMapModel:
             s = d[i] if p.end == 0 else fr.length - d[i]
             t_out = fr.tangent(s) * (1.0 if p.end == 0 else -1.0)
             centre[i] = fr.point(s)
-            n_left = _rot90(t_out)
+            n_left = rot90(t_out)
             c, sn = np.cos(a[i]), np.sin(a[i])
-            direction[i] = c * n_left + sn * _rot90(n_left)
+            direction[i] = c * n_left + sn * rot90(n_left)
         return {"centre": centre, "direction": direction,
                 "right": centre - r[:, None] * direction, "left": centre + l[:, None] * direction}
 

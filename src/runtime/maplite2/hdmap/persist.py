@@ -1,4 +1,4 @@
-"""Persistent HD maps (thesis 7.4.2 "Persistent Maps", beyond the thesis; SPEC 7; issue 7 item 7):
+"""Persistent HD maps (thesis 7.4.2 "Persistent Maps", beyond the thesis):
 save an online HD map posterior after a traversal and load it as the prior of the next traversal.
 
 File: JSON, ``format`` "maplite_hdmap_posterior", ``version`` 1, holding

@@ -32,7 +32,7 @@ every corner of the model's intersections (src.runtime.maplite2.hdmap.render; 0 
 chords, 1 = circular arcs), is not a parameter of Theta: ``fit_prior_from_files`` picks it from
 the training fits (src.runtime.maplite2.hdmap.fit.fit_corner_round, highest fit IoU), or takes a given
 value; ``model_for`` sets it on every model.
-Per-corner shapes (ours, beyond the thesis, issue 7): with ``corner_params=True`` the training
+Per-corner shapes (ours, beyond the thesis): with ``corner_params=True`` the training
 fits carry one fitted k per corner (src.runtime.maplite2.hdmap.fit.fit_corners) and the prior regresses
 the type ``corner`` like the others, on the corner's SD angle when that lowers the mean squared
 residual by at least ``CORNER_FEATURE_GAIN`` (else a constant: b = v1 = 0); ``model_for`` then
@@ -315,7 +315,7 @@ def _regress_corner(x, y) -> tuple[Regression, dict]:
 
 
 def fit_prior(fits, provenance: dict | None = None, corner_round: float = 0.0) -> MapLitePrior:
-    """Regress the MapLite prior from ``hdmap_fit.FitResult``s of the training maps (measured values
+    """Regress the MapLite prior from ``fit.FitResult``s of the training maps (measured values
     only); ``corner_round``: the models' corner shape (module doc). Fits of per-corner models
     (``fit_hd_map(corners=True)``) also give the type ``corner``."""
     fits = list(fits)
@@ -364,15 +364,16 @@ def fit_prior(fits, provenance: dict | None = None, corner_round: float = 0.0) -
 
 
 def fit_prior_from_files(maps: dict[str, str], train: list[str], out: str, knot_dist: float = 5.0,
-                         perturb_m: float = 8.0, correlation_length_m: float = 50.0, seeds=(0,),
+                         perturb_m: float = 8.0, correlation_length_m: float = 50.0, seeds=(0, 1, 2, 3),
                          report: dict[str, list[str]] | None = None, iou_resolution_m: float = 0.5,
                          port_fit: str = "geometric", corner_round="fit", corner_grid=None,
-                         corner_params: bool = False) -> dict:
+                         corner_params: bool = True) -> dict:
     """Fit the prior on the ``train`` maps (each SD-derived with every seed), save it to ``out``;
     fit (for information only, never regressed) the maps of ``report`` ({split: [map, ...]}) too.
-    ``port_fit``: hdmap_fit.fit_hd_map's ``ports``. ``corner_round``: "fit" (the value of
-    ``corner_grid``, default hdmap_fit.CORNER_GRID, with the best mean fit IoU over the training
-    fits) or a number (0 = the thesis's straight chords). Returns a summary for the caller to print."""
+    ``port_fit``: fit.fit_hd_map's ``ports``. ``corner_round``: "fit" (the value of
+    ``corner_grid``, default fit.CORNER_GRID, with the best mean fit IoU over the training
+    fits) or a number (0 = the thesis's straight chords). The defaults are configs/model/maplite_prior.yaml's
+    ``fit`` values. Returns a summary for the caller to print."""
     from src.maps.hd_loader import load_hd_map
     from src.maps.hd_to_sd import derive_sd_map
     from src.runtime.maplite2.hdmap.fit import CORNER_GRID, fit_corner_round, fit_hd_map

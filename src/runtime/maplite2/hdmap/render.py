@@ -152,7 +152,7 @@ def _boundary_out(model: HDMapModel, theta: np.ndarray, port: int, side: str) ->
 
 
 def corner_geometry(model: HDMapModel, theta: np.ndarray, corner, ports: dict | None = None) -> tuple:
-    """(p0, u0, p1, u1) of an ``hdmap_model.Corner`` at ``theta``: the left end of its first port,
+    """(p0, u0, p1, u1) of an ``model.Corner`` at ``theta``: the left end of its first port,
     that boundary's outward direction, the right end of the next port and its direction
     (``ports``: ``model.port_geometry(theta)`` when already computed)."""
     g = model.port_geometry(theta) if ports is None else ports

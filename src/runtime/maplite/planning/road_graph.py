@@ -1,4 +1,4 @@
-"""Route planning on the registered SD map with fast replanning (thesis 3.3.4, Algorithm 1).
+"""The road graph of route planning on the registered SD map (thesis 3.3.4).
 
 The map becomes a directed graph (both directions unless one-way) with Euclidean edge weights
 (polyline lengths); A* with the straight-line heuristic finds the shortest route. A route starts
@@ -16,20 +16,12 @@ them into a road departure. The goal end obeys the same rule: the turn from the 
 edge into the goal's edge. A car stopped just before a junction (at a goal there) therefore never
 gets a route that drives 3 m on and U-turns back the way it came.
 
-Algorithm 1 (``FastReplanner.step``): with no route, run A*; otherwise ``fast_update`` re-expresses
-the stored route with the newest registration (the path is kept in the map frame, so moving it is
-a rigid transform of its points: no graph search) and only if the vehicle is farther than
-``recalculate_threshold`` from it does A* run again.
-
-Start edge of a full replan (A* while a route exists, e.g. the 'no smart replanning' ablation):
-projecting the pose afresh near an intersection can snap it onto a side road and turn the car off
-its route. As a real planner does, a vehicle still on its route (within the threshold, heading
-along it) starts the new search from the route's own edge at its current progress, in the route's
-direction; only a vehicle that has left the route is projected with its pose and heading.
+``plan`` may be given the start edge and its direction (``start_edge``): the replanner
+(src.runtime.maplite.planning.replanner) passes the route's own edge under a vehicle still on its
+route, so that a full replan near an intersection does not snap the car onto a side road.
 
 Faults: a goal farther than ``goal_tolerance`` from every edge (off the graph), or a goal in
-another component / behind one-way streets (unreachable), gives ``RouteError`` from ``plan`` and
-an empty route with a status from ``FastReplanner.step``: the mission then stops.
+another component / behind one-way streets (unreachable), gives ``RouteError``.
 """
 
 from __future__ import annotations
@@ -39,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from src.geometry.polyline import arc_length, point_at, project_on_segments
 from src.maps.sd_map import SDMap, resample_polyline
-from src.geometry.se2 import transform_points
 
 
 class RouteError(RuntimeError):
@@ -77,16 +69,9 @@ def project_progress(route: Route, point, s_prev: float, back: float = 10.0, ahe
     a, b = p[lo:hi - 1], p[lo + 1:hi]
     if len(a) == 0:
         return float(route.s[-1]), float(np.linalg.norm(p[-1] - point))
-    ab = b - a
-    L2 = np.maximum((ab ** 2).sum(1), 1e-12)
-    t = np.clip(((point - a) * ab).sum(1) / L2, 0, 1)
-    d = np.linalg.norm(a + t[:, None] * ab - point, axis=1)
+    t, d, _, L2 = project_on_segments(point, a, b)
     i = int(np.argmin(d))
     return float(route.s[lo + i] + t[i] * np.sqrt(L2[i])), float(d[i])
-
-
-def _cumlen(p: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
 
 
 class RoadGraph:
@@ -118,7 +103,7 @@ class RoadGraph:
             segs_a.append(p[:-1])
             segs_b.append(p[1:])
             seg_edge.append(np.full(len(p) - 1, e.id))
-            seg_s0.append(_cumlen(p)[:-1])
+            seg_s0.append(arc_length(p)[:-1])
         self.seg_a = np.concatenate(segs_a)
         self.seg_b = np.concatenate(segs_b)
         self.seg_edge = np.concatenate(seg_edge)
@@ -133,11 +118,7 @@ class RoadGraph:
         seg_a, seg_b = self.seg_a[sel], self.seg_b[sel]
         if len(seg_a) == 0:
             raise RouteError(f"edge {edge_id} is not in the road graph")
-        ab = seg_b - seg_a
-        L2 = np.maximum((ab ** 2).sum(1), 1e-12)
-        t = np.clip(((p - seg_a) * ab).sum(1) / L2, 0.0, 1.0)
-        foot = seg_a + t[:, None] * ab
-        d = np.linalg.norm(foot - p, axis=1)
+        t, d, ab, L2 = project_on_segments(p, seg_a, seg_b)
         score = d
         if heading is not None:
             u = ab / np.sqrt(L2)[:, None]
@@ -151,8 +132,8 @@ class RoadGraph:
     def _departure(self, e, from_u: bool) -> np.ndarray:
         """Unit vector leaving one end of an edge along it, over its first ``turn_span`` metres."""
         p = e.polyline if from_u else e.polyline[::-1]
-        s = _cumlen(p)
-        q = np.array([np.interp(min(self.turn_span, s[-1]), s, p[:, 0]), np.interp(min(self.turn_span, s[-1]), s, p[:, 1])])
+        s = arc_length(p)
+        q = point_at(p, s, min(self.turn_span, s[-1]))
         d = q - p[0]
         n = float(np.linalg.norm(d))
         return d / n if n > 1e-9 else np.zeros(2)
@@ -282,7 +263,7 @@ class RoadGraph:
                     seg = seg[1:] if np.linalg.norm(seg[0] - pts[-1][-1]) < 1e-6 else seg
                 pts.append(seg)
                 edges.append((eid, fwd))
-                ends.append(_cumlen(np.concatenate(pts))[-1])      # arc length where this piece ends
+                ends.append(arc_length(np.concatenate(pts))[-1])      # arc length where this piece ends
             piece_end.append(ends[-1] if ends else 0.0)
         p = np.concatenate(pts) if pts else np.zeros((0, 2))
         if len(p) < 2:
@@ -291,7 +272,7 @@ class RoadGraph:
         else:
             p = resample_polyline(p, self.waypoint_step)   # dense waypoints for the local planners
             q = np.linspace(0.0, ends[-1], len(p))          # resample_polyline's arc-length stations
-        s = _cumlen(p) if len(p) else np.zeros(0)
+        s = arc_length(p) if len(p) else np.zeros(0)
         node_s = np.interp(piece_end[:len(nodes)], q, s) if len(s) else np.zeros(len(nodes))
         k = np.minimum(np.searchsorted(np.array(ends), q - 1e-9, side="left"), max(len(edges) - 1, 0))
         point_edge = np.array([edges[i][0] for i in k], dtype=int) if edges else np.zeros(len(p), int)
@@ -302,100 +283,9 @@ class RoadGraph:
 
 def _slice(poly: np.ndarray, s0: float, s1: float) -> np.ndarray:
     """The part of a polyline between arc lengths s0 and s1 (reversed if s1 < s0)."""
-    s = _cumlen(poly)
+    s = arc_length(poly)
     lo, hi = min(s0, s1), max(s0, s1)
     inner = (s > lo) & (s < hi)
-    a = np.array([np.interp(lo, s, poly[:, 0]), np.interp(lo, s, poly[:, 1])])
-    b = np.array([np.interp(hi, s, poly[:, 0]), np.interp(hi, s, poly[:, 1])])
-    seg = np.vstack([a, poly[inner], b])
+    seg = np.vstack([point_at(poly, s, lo), poly[inner], point_at(poly, s, hi)])
     return seg if s1 >= s0 else seg[::-1]
 
-
-def fast_update(route: Route, map_to_frame) -> np.ndarray:
-    """Algorithm 1 fast_update: the stored route's waypoints in the newest registered frame."""
-    return transform_points(map_to_frame, route.points)
-
-
-def distance_to_path(point, path: np.ndarray) -> float:
-    """Distance from a point to a polyline."""
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    L2 = np.maximum((ab ** 2).sum(1), 1e-12)
-    t = np.clip(((point - a) * ab).sum(1) / L2, 0, 1)
-    return float(np.min(np.linalg.norm(a + t[:, None] * ab - point, axis=1))) if len(a) else np.inf
-
-
-class FastReplanner:
-    """Algorithm 1: A* only when there is no route or the vehicle has deviated from it.
-
-    ``step`` takes the goal and vehicle pose in the map frame (the registration's estimate) and
-    the current map -> planning-frame transform; returns (path in the planning frame, status)
-    where status is 'planned' | 'fast_update' | 'replanned' | 'no_route: ...'. With ``smart=False``
-    it replans with A* on every call (the 'no smart replanning' ablation of 3.4.4).
-    """
-
-    def __init__(self, graph: RoadGraph, recalculate_threshold: float = 8.0, goal_tolerance: float = 30.0,
-                 smart: bool = True):
-        self.graph = graph
-        self.recalculate_threshold = recalculate_threshold
-        self.goal_tolerance = goal_tolerance
-        self.smart = smart
-        self.route: Route | None = None
-        self.progress = 0.0          # vehicle's arc length along ``route``
-        self.stats = {"astar": 0, "fast_update": 0, "failed": 0, "start_on_route": 0}
-
-    def reset(self) -> None:
-        self.route = None
-        self.progress = 0.0
-
-    def start_edge(self, pose_map) -> tuple[int, bool] | None:
-        """The current route's (edge, direction) under the vehicle, if it is still on the route
-        (within the threshold at its progress, heading within 90 degrees of the route's)."""
-        r = self.route
-        if r is None or len(r.point_edge) != len(r.points) or len(r.points) < 2:
-            return None
-        s, d = project_progress(r, np.asarray(pose_map[:2], dtype=float), self.progress)
-        i = int(np.clip(np.searchsorted(r.s, s, side="right") - 1, 0, len(r.points) - 2))
-        tangent = r.points[i + 1] - r.points[i]
-        along = float(tangent @ np.array([np.cos(pose_map[2]), np.sin(pose_map[2])]))
-        if d > self.recalculate_threshold or along <= 0:
-            return None
-        return int(r.point_edge[i]), bool(r.point_fwd[i])
-
-    def _astar(self, pose_map, goal, keep_edge: bool) -> Route | None:
-        self.stats["astar"] += 1
-        edge = self.start_edge(pose_map) if keep_edge else None
-        self.stats["start_on_route"] += edge is not None
-        self.route = self.graph.plan(pose_map[:2], pose_map[2], goal, self.goal_tolerance, start_edge=edge)
-        self.progress = 0.0
-        return self.route
-
-    def step(self, goal, pose_map, map_to_frame) -> tuple[np.ndarray | None, str]:
-        try:
-            if self.route is None or not self.smart:
-                self._astar(pose_map, goal, keep_edge=True)
-                return fast_update(self.route, map_to_frame), "planned"
-            self.stats["fast_update"] += 1
-            path = fast_update(self.route, map_to_frame)
-            self.progress, _ = project_progress(self.route, np.asarray(pose_map[:2], dtype=float), self.progress)
-            if distance_to_path(np.asarray(pose_map[:2]), self.route.points) > self.recalculate_threshold:
-                self._astar(pose_map, goal, keep_edge=False)
-                return fast_update(self.route, map_to_frame), "replanned"
-            return path, "fast_update"
-        except RouteError as exc:
-            self.stats["failed"] += 1
-            self.route = None
-            return None, f"no_route: {exc}"
-
-
-def networkx_astar_length(graph: RoadGraph, a: int, b: int) -> float:
-    """Reference A* with networkx (for the benchmark and the known-answer test)."""
-    import networkx as nx
-
-    G = nx.DiGraph()
-    for n, nbrs in graph.adj.items():
-        for m, w, _, _ in nbrs:
-            if not G.has_edge(n, m) or G[n][m]["weight"] > w:
-                G.add_edge(n, m, weight=w)
-    h = lambda u, v: float(np.linalg.norm(graph.xy[u] - graph.xy[v]))
-    return float(nx.astar_path_length(G, a, b, heuristic=h, weight="weight"))
