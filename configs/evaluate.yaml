@@ -1,4 +1,6 @@
 # python evaluate.py benchmark=<name> [benchmark.estimator=files benchmark.estimates_dir=...] [data.root=...]
+# configs/benchmark/<name>.yaml names its entry function in src/evaluation (_target_); its other keys are
+# that function's arguments. src/tasks/evaluate.py builds the inputs it reads when missing, then calls it.
 defaults:
   - paths: default
   - hydra: default

@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow      # every test here starts an entry point (or sits beside ones that do)
+
 ROOT = Path(__file__).resolve().parents[1]
 SEARCH = f"hydra.searchpath=[file://{ROOT / 'tests' / 'configs'}]"
 
@@ -84,3 +86,44 @@ def test_export_rejects_missing_checkpoint(tmp_path):
            f"hydra.run.dir={tmp_path}/run"]
     result = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert result.returncode != 0 and "checkpoint file not found" in result.stderr
+
+
+@pytest.mark.parametrize("model, names", [("lgprnet", "python train.py data_only=true"),
+                                          ("bev_deeplab", "python simulate.py world=bev_osm"),
+                                          ("svm", "python simulate.py world=lidar")])
+def test_datamodules_take_their_config_and_only_read_their_data(tmp_path, model, names):
+    """A data config less the data step's keys (src.tasks.requirements.DATA_STEP_KEYS) is exactly
+    the datamodule's arguments (a misspelt key fails); the datamodule writes nothing: without its
+    data it names the command that writes them."""
+    import hydra
+    from hydra import compose, initialize_config_dir
+
+    from src.tasks.entry import CONFIG_DIR
+    from src.tasks.requirements import datamodule_config
+
+    with initialize_config_dir(version_base="1.3", config_dir=CONFIG_DIR):
+        cfg = compose("train", overrides=[f"model={model}", f"data.root={tmp_path}/none",
+                                          f"data.packed_dir={tmp_path}/packed"] if model == "lgprnet" else
+                      [f"model={model}", f"data.root={tmp_path}/none"])
+    assert cfg.data.generate_if_missing
+    data = datamodule_config(cfg.data)
+    dm = hydra.utils.instantiate(data, _recursive_=False)
+    with pytest.raises(FileNotFoundError, match=names):
+        dm.prepare_data()
+    assert not (tmp_path / "none").exists()
+    with pytest.raises(Exception, match="not_a_key"):
+        hydra.utils.instantiate({**data, "not_a_key": 1}, _recursive_=False)
+
+
+def test_simulate_fits_the_prior_a_world_reads_first(tmp_path, monkeypatch):
+    """world=bev_osm draws its OSM HD maps from the MapLite prior (osm_maps.prior): the simulate
+    task makes sure that file exists before the generator runs; other worlds read no prior."""
+    from src.tasks import requirements
+    from src.tasks.entry import compose_task_config
+
+    fitted = []
+    monkeypatch.setattr(requirements, "ensure_prior", fitted.append)
+    requirements.world_inputs(compose_task_config("simulate", ["world=bev_osm",
+                                                               f"world.osm_maps.prior={tmp_path}/p.json"]).world)
+    requirements.world_inputs(compose_task_config("simulate", ["world=lgpr"]).world)
+    assert fitted == [f"{tmp_path}/p.json"]

@@ -8,7 +8,6 @@ lgpr_gps baseline must score t_lat = 0.5, t_long = 0, theta_rmse = 0, s = 0.5.
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +17,9 @@ from src.data.grounded.layout import RunInfo
 from src.data.grounded.writer import GroundedWriter
 from src.geometry.rotations import quat_from_rpy
 from src.geometry.utm import utm_to_lonlat
+from tests.helpers.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow      # every test runs evaluate.py as a subprocess
 HEADING, SPEED, LEVER, LATERAL = np.deg2rad(30.0), 8.0, -1.1, 0.5
 T0 = 1_600_000_000.0
 

@@ -4,17 +4,20 @@
 # estimator), on every sequence (one drive = one traversal, 10 s before to 5 s after, thesis
 # 4.4.1) of the BEV world's val + heldout maps. `python evaluate.py benchmark=hdmap`
 # (src/evaluation/hdmap.py). Fits the prior (`train.py model=maplite_prior`) and trains the
-# segmenter (`train.py model=bev_deeplab`) when their files are missing.
+# segmenter (`train.py model=bev_deeplab`, for the maplite2 row) when their files are missing
+# (src/tasks/requirements.py).
+_target_: src.evaluation.hdmap.run_benchmark
+_convert_: all
 name: hdmap
 data_root: ${paths.data_dir}/bev_synth_osm
 splits: [val, heldout]    # never used to fit the prior or train the segmenter
 maps: null                # null: every map of those splits
 rows: [raw_osm, prior, maplite2, oracle]
 prior: ${paths.data_dir}/maplite_prior.json
-prior_train_overrides: [] # extra train.py overrides when the prior is fitted here
+prior_train_overrides: [] # extra train.py overrides when the prior is fitted here (read by the evaluate task)
 runs_dir: ${paths.log_dir}/train/runs
 checkpoint: null          # null: ${benchmark.runs_dir}/bev_deeplab/checkpoints/best.ckpt (trained if missing)
-train_overrides: []       # extra train.py overrides for that segmenter training run
+train_overrides: []       # extra train.py overrides for that segmenter training run (read by the evaluate task)
 threads: 1                # ONNX intra-op threads
 estimator_config: ${paths.root_dir}/configs/estimator/hdmap.yaml   # HDMapEstimatorParams (defaults if absent)
 estimator: {}             # overrides of estimator_config's values

@@ -1,8 +1,11 @@
 # Thesis Table 3.1 (3.4.2): precision, recall, F1, accuracy, runtime per scan of the linear SVM,
 # SparseConvNet and PointNet on the synthetic test split and on real SemanticKITTI scan 000001
 # (zero-shot, and after fine-tuning on scan 000000). `python evaluate.py benchmark=road_segmentation`
-# (or `python experiments/road_segmentation.py`). Trains a model with `train.py model=<name>` into
-# ${benchmark.runs_dir}/road_<name> when its checkpoint is missing.
+# (or `python experiments/road_segmentation.py`; src/evaluation/road_segmentation.py). Writes the lidar
+# world at data_root and trains a model with `train.py model=<name>` into ${benchmark.runs_dir}/road_<name>
+# when they are missing (src/tasks/requirements.py).
+_target_: src.evaluation.road_segmentation.run_benchmark
+_convert_: all
 name: road_segmentation
 models: [svm, sparseconv, pointnet]
 data_root: ${paths.data_dir}/lidar_synth
@@ -11,7 +14,7 @@ checkpoints:                 # null: ${benchmark.runs_dir}/road_<model>/checkpoi
   svm: null
   sparseconv: null
   pointnet: null
-semantickitti_dir: ${paths.root_dir}/../shared/data/real/lidar_semantickitti
+semantickitti_dir: ${paths.real_data_dir}/lidar_semantickitti
 finetune_scan: "000000"
 test_scan: "000001"
 finetune:

@@ -7,7 +7,8 @@ world: bev_osm              # ours: the world=bev maps + HD maps synthesised fro
                             # overall / road / intersection / lane line: world=bev (data.root=data/bev_synth
                             # data.world=bev) 0.943 / 0.873 / 0.840 / 0.739; bev_osm, seeds 0 / 1 / 2: 0.960 / 0.875 /
                             # 0.934 / 0.759, 0.957 / 0.872 / 0.919 / 0.751, 0.953 / 0.881 / 0.886 / 0.696
-generate_if_missing: true   # run `simulate.py world=${data.world} world.root=${data.root}` if the manifest is missing
+generate_if_missing: true   # train.py's data step runs `simulate.py world=${data.world} world.root=${data.root}`
+                            # if the manifest is missing (src/tasks/requirements.py; not a datamodule argument)
 world_overrides: []         # extra simulate.py overrides for that run (e.g. [world.n_frames=8])
 crop: null                  # ours: whole 256 x 256 frames (intersections need the context: +0.13 held-out
                             # intersection accuracy over 160-cell crops at equal cost); N = random N x N crops

@@ -1,12 +1,12 @@
 # LGPRNet windows from packed GROUNDED runs (src/learning/lgprnet/datamodule.py; thesis 5.6.1, 5.6.3, Table A.1).
 # Selected by model=lgprnet. The GROUNDED keys (root, packed_dir, kinds, generate_if_missing) come
-# from data/grounded.yaml; prepare_data runs the same data step (generate if missing + pack).
+# from data/grounded.yaml; `python train.py` runs the GROUNDED data step first (generate if missing + pack,
+# src/tasks/data.py), which alone reads generate_if_missing; the datamodule reads the packed runs.
 defaults:
   - grounded
   - _self_
 
 _target_: src.learning.lgprnet.datamodule.LGPRWindowDataModule
-synthetic: ${synthetic}     # the default dataset generated when root holds no runs.csv
 # routes split with no geographic overlap (Table A.1 spirit); the 6 default synthetic routes
 routes:
   train: [0, 1, 2, 3]

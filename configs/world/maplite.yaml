@@ -6,7 +6,7 @@ defaults:
   - /maplite@stack: stack
   - _self_
 
-_target_: src.evaluation.maplite.simulate_world
+_target_: src.sim.maplite.generate.simulate_world
 _convert_: all
 root: ${paths.results_dir}
 seed: ${seed}

@@ -1,7 +1,8 @@
 """Thesis 4.4.2 / Fig. 4-5 for our BEV segmenter: `python evaluate.py benchmark=bev_segmentation`.
 
-The trained DeepLabv3 (``benchmark.checkpoint``, or ``${runs_dir}/bev_deeplab/checkpoints/best.ckpt``,
-the epoch with the lowest val loss, trained with ``train.py model=bev_deeplab`` when missing) is
+The trained DeepLabv3 (``checkpoint``: the evaluate task passes ``benchmark.checkpoint`` or
+``${runs_dir}/bev_deeplab/checkpoints/best.ckpt``, the epoch with the lowest val loss, after
+training it with ``train.py model=bev_deeplab`` when missing; src/tasks/requirements.py) is
 exported to ONNX and run as the car runs it, through ``src.runtime.maplite2.segmentation.segmenter`` on the raw BEV
 frames, on every frame of the held-out map. Cells without sensor data (label 255, or every sensor
 channel NaN) are excluded, as in training. Writes to ``output_dir``:
@@ -26,14 +27,11 @@ channel NaN) are excluded, as in training. Writes to ``output_dir``:
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
-from omegaconf import DictConfig
 from rich.console import Console
 from rich.table import Table as RichTable
 
@@ -42,11 +40,11 @@ from src.learning.bev_segmentation.module import BevSegmentationModule, scores
 from src.learning.onnx_export import export_onnx
 from src.runtime.maplite2.segmentation.decision import decide, fit_class_log_bias
 from src.runtime.maplite2.segmentation.segmenter import BevSegmenter, no_data
-from src.learning.checkpoints import selected_checkpoint
 from src.learning.torch_threads import torch_threads
+from src.utils.config import from_mapping
+from src.utils.paths import display_path
 
 console = Console()
-ROOT = Path(__file__).resolve().parents[2]
 # thesis 4.4.2 (validation sequences) and Fig. 4-5, rows = true class
 THESIS = {"overall_accuracy": 0.93,
           "per_class": {"background": 0.97, "road": 0.82, "intersection": 0.96, "lane_line": 0.90},
@@ -56,17 +54,32 @@ LABELS = ["Background", "Road", "Intersection", "Lane Line"]
 CLASS_COLOURS = np.array([[0.85, 0.85, 0.85], [0.25, 0.25, 0.25], [0.95, 0.55, 0.1], [1.0, 0.95, 0.2]])
 
 
-def _checkpoint(cfg: DictConfig) -> Path:
-    b = cfg.benchmark
-    if b.get("checkpoint"):
-        return Path(b.checkpoint)
-    run_dir = Path(b.runs_dir) / "bev_deeplab"
-    ckpt = selected_checkpoint(run_dir)
-    if not ckpt.is_file():
-        console.print(f"[yellow]{ckpt} missing: python train.py model=bev_deeplab[/yellow]")
-        subprocess.run([sys.executable, "train.py", "model=bev_deeplab", f"data.root={b.data_root}",
-                        f"hydra.run.dir={run_dir}", *(b.get("train_overrides") or [])], cwd=ROOT, check=True)
-    return ckpt
+@dataclass(frozen=True)
+class BevBenchmarkParams:
+    """The keys of configs/benchmark/bev_segmentation.yaml (its comments say what each means)."""
+
+    name: str
+    data_root: str
+    runs_dir: str
+    checkpoint: str | None
+    train_overrides: tuple
+    limit_frames: int | None
+    threads: int
+    figure_frame: int | None
+    calibrate: bool
+    delta_max_m: float
+    output_dir: str
+
+
+def segmenter_checkpoint(checkpoint: str | None) -> Path:
+    """The BEV segmenter's checkpoint file, which must exist (the evaluate task trains it first)."""
+    if not checkpoint:
+        raise ValueError("benchmark.checkpoint: not set; `python evaluate.py benchmark=bev_segmentation` passes the "
+                         "trained segmenter (train.py model=bev_deeplab, trained there when missing)")
+    path = Path(checkpoint)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no BEV segmenter checkpoint; `python train.py model=bev_deeplab` writes one")
+    return path
 
 
 def _heldout(dataset):
@@ -266,16 +279,17 @@ def frame_figure(path: Path, bev: np.ndarray, label: np.ndarray, pred: np.ndarra
     plt.close(fig)
 
 
-def run_benchmark(cfg: DictConfig) -> dict:
-    with torch_threads(cfg.benchmark.threads):
-        return _run(cfg)
+def run_benchmark(**benchmark) -> dict:
+    """`python evaluate.py benchmark=bev_segmentation`: the keys of its config, see BevBenchmarkParams."""
+    b = from_mapping(BevBenchmarkParams, benchmark, "configs/benchmark/bev_segmentation.yaml")
+    with torch_threads(b.threads):
+        return _run(b)
 
 
-def _run(cfg: DictConfig) -> dict:
-    b = cfg.benchmark
+def _run(b: BevBenchmarkParams) -> dict:
     out_dir = Path(b.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ckpt = _checkpoint(cfg)
+    ckpt = segmenter_checkpoint(b.checkpoint)
     dataset = read_bev_dataset(b.data_root)
     held = _heldout(dataset)
     module = BevSegmentationModule.load_from_checkpoint(str(ckpt), map_location="cpu").eval()
@@ -288,16 +302,16 @@ def _run(cfg: DictConfig) -> dict:
     segmenter = BevSegmenter(onnx_path, resolution_m=dataset.resolution_m, threads=int(b.threads))
 
     calibration = None
-    if b.get("calibrate", True):
+    if b.calibrate:
         val = dataset.split("val")
         if not val:
             raise ValueError(f"{dataset.root}/manifest.json: no map with split 'val' to calibrate the decision rule "
                              "on; run with benchmark.calibrate=false")
-        fit = fit_class_log_bias(*labelled_probabilities(segmenter, val[0], b.get("limit_frames")))
+        fit = fit_class_log_bias(*labelled_probabilities(segmenter, val[0], b.limit_frames))
         calibration = {"fitted_on": val[0].name, **asdict(fit)}
     biases = {"calibrated": calibration["class_log_bias"]} if calibration else {}
     depth = DepthRecall(dataset.resolution_m)
-    counts, times, n, skipped, extra = evaluate_map(segmenter, held, b.get("limit_frames"), biases, depth)
+    counts, times, n, skipped, extra = evaluate_map(segmenter, held, b.limit_frames, biases, depth)
     if counts.sum() == 0:
         raise ValueError(f"{held.name}: no labelled cells with data in {n} frames; nothing to score")
     main = _scored(counts)
@@ -306,7 +320,7 @@ def _run(cfg: DictConfig) -> dict:
               "valid_cells": int(counts.sum()), "decision": "argmax", **main,
               "runtime_ms_median": round(1e3 * float(np.median(times)), 2) if times else None,
               "threads": int(b.threads), "onnx_vs_torch_max_abs_diff": report.max_abs_diff,
-              "checkpoint": str(ckpt), "backbone": module.onnx_metadata()["backbone"], "thesis": THESIS}
+              "checkpoint": display_path(ckpt), "backbone": module.onnx_metadata()["backbone"], "thesis": THESIS}
     if calibration:
         result["calibrated"] = {**calibration, **_scored(extra["calibrated"])}
     result["intersection_by_depth"] = depth.report()
@@ -320,7 +334,7 @@ def _run(cfg: DictConfig) -> dict:
         confusion_figure(out_dir / "bev_segmentation_confusion_calibrated.png", np.asarray(cal["confusion"]),
                          f"held-out {held.name}, overall accuracy {cal['overall_accuracy']:.3f}\n"
                          f"log-prior shifts {cal['class_log_bias']} fitted on {cal['fitted_on']}")
-    k = b.get("figure_frame")
+    k = b.figure_frame
     k = len(held) // 2 if k is None else min(int(k), len(held) - 1)
     bev = np.asarray(held.bev[k], np.float32)
     out = segmenter(bev)

@@ -9,8 +9,8 @@ src.evaluation.metrics.hdmap (vehicle trace accuracy, road-region IoU in the swa
   (thesis "inflating the OpenStreetMap road centerlines a fixed nominal lane width"; right of a
   two-way edge its forward lanes, left its backward lanes; a one-way edge n / 2 lanes each side);
 - ``prior``: the MapLite prior model (src.runtime.maplite2.hdmap.prior) rendered before any sensor data;
-- ``maplite2``: per frame the ONNX segmenter (src.runtime.maplite2.segmentation.segmenter, trained by
-  ``train.py model=bev_deeplab`` when missing, as benchmark=bev_segmentation) -> occlusion-aware
+- ``maplite2``: per frame the ONNX segmenter (src.runtime.maplite2.segmentation.segmenter on the
+  ``checkpoint`` of benchmark=bev_segmentation) -> occlusion-aware
   class distance transforms (road, intersection, lane line; delta_max) -> the online estimator
   (src.runtime.maplite2.hdmap.estimator) at the frame's ground-truth pose;
 - ``oracle``: the same estimator fed the ground-truth labels' distance transforms.
@@ -18,8 +18,10 @@ src.evaluation.metrics.hdmap (vehicle trace accuracy, road-region IoU in the swa
 Writes to ``output_dir``: ``hdmap.json`` ({row: {"trace_accuracy": [mean, std], "iou": [mean,
 std]}} plus "sequences" (per-sequence rows), "maps" (per-map means), "settings", "runtime"),
 ``hdmap_table.md`` and ``hdmap_fig4_6.png`` (per sequence: SD prior, MapLite prior, BEV intensity,
-road distance transform, posterior over the ground truth). The prior file is fitted by
-``train.py model=maplite_prior`` when missing.
+road distance transform, posterior over the ground truth). The prior file and the segmenter
+checkpoint are read as they are: ``python evaluate.py benchmark=hdmap`` fits the prior
+(``train.py model=maplite_prior``) and trains the segmenter (``train.py model=bev_deeplab``, for
+the maplite2 row) first when they are missing (src/tasks/requirements.py).
 
 The bound of the prior row (ours): ``truth_on_sd`` in ``hdmap.json`` (same shape as a row, per
 sequence under "bound") scores the ground truth moved by the SD map's own error field
@@ -45,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from rich.console import Console
 from rich.table import Table as RichTable
 
@@ -54,10 +56,12 @@ from src.sim.bev.sequences import MapContext, Sequence, read_sequences
 from src.maps.hd_raster import LabelRasterizer
 from src.maps.sd_map import SDMap
 from src.evaluation.metrics.hdmap import SequenceScorer, moved_ground_truth
+from src.runtime.maplite2.hdmap.estimator import HDMapEstimator, HDMapEstimatorParams, load_estimator_params
 from src.runtime.maplite2.hdmap.model import HDMapModel, nominal_layout
 from src.runtime.maplite2.hdmap.prior import MapLitePrior
 from src.runtime.maplite2.hdmap.render import render
-from src.tasks.prior_file import ensure_prior
+from src.utils.config import from_mapping
+from src.utils.paths import display_path
 
 console = Console()
 ROWS = ("raw_osm", "prior", "maplite2", "oracle")
@@ -123,26 +127,41 @@ def class_dts(labels: np.ndarray, valid: np.ndarray, resolution: float, delta_ma
     return {c: out[i] for i, c in enumerate(DT_CLASSES)}
 
 
-def _estimator_api():
-    try:
-        from src.runtime.maplite2.hdmap.estimator import HDMapEstimator, load_estimator_params
-    except ImportError as err:
-        raise ImportError(f"benchmark.rows has maplite2 / oracle, which need the online estimator "
-                          f"src.runtime.maplite2.hdmap.estimator (HDMapEstimator, load_estimator_params): {err}; "
-                          "run benchmark.rows=[raw_osm,prior] without it") from err
-    return HDMapEstimator, load_estimator_params
+@dataclass(frozen=True)
+class HDMapBenchmarkParams:
+    """The keys of configs/benchmark/hdmap.yaml (its comments say what each means)."""
+
+    name: str
+    data_root: str
+    splits: tuple
+    maps: tuple | None
+    rows: tuple
+    prior: str
+    prior_train_overrides: tuple
+    runs_dir: str
+    checkpoint: str | None
+    train_overrides: tuple
+    threads: int
+    estimator_config: str | None
+    estimator: dict
+    corner_round: float | None
+    raw_osm_lane_width_m: float
+    swath_half_width_m: float
+    eval_resolution_m: float
+    delta_max_m: float
+    figure_sequences: int
+    output_dir: str
 
 
-def load_params(b) -> object:
-    """HDMapEstimatorParams from ``estimator_config`` (configs/estimator/hdmap.yaml) updated by ``estimator``."""
-    _, load_estimator_params = _estimator_api()
-    cfg = {}
-    path = b.get("estimator_config")
+def load_params(b) -> HDMapEstimatorParams:
+    """HDMapEstimatorParams from ``estimator_config`` (configs/estimator/hdmap.yaml; defaults if
+    absent) updated by the benchmark's ``estimator`` overrides, by the estimator's own loader."""
+    values, where = {}, "benchmark.estimator"
+    path = b.estimator_config
     if path and Path(path).is_file():
-        cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=True) or {}
-        cfg = {k: v for k, v in cfg.items() if not str(k).startswith("_")}
-    cfg.update(dict(b.get("estimator") or {}))
-    return load_estimator_params(cfg or None)
+        values, where = OmegaConf.to_container(OmegaConf.load(path), resolve=True) or {}, str(path)
+    values.update(dict(b.estimator or {}))
+    return load_estimator_params(values or None, where)
 
 
 @dataclass
@@ -169,7 +188,6 @@ def run_estimator(seq: Sequence, prior_model: HDMapModel, params, source: str, r
                   delta_max: float, segmenter=None, figure_frame: int = -1) -> RowRun:
     """Drive one sequence from the prior: per frame labels (segmenter, or ground truth for the
     oracle) -> class DTs -> ``HDMapEstimator.update`` at the frame pose."""
-    HDMapEstimator, _ = _estimator_api()
     t0 = time.process_time()
     est = HDMapEstimator(prior_model.copy_values(prior_model.mean, prior_model.var), params)
     ok, skipped, in_view, seconds, cpu, messages, road_dt = 0, 0, [], [], [], [], None
@@ -221,7 +239,7 @@ def evaluate_sequence(seq: Sequence, ctx: MapContext, prior: MapLitePrior, rows,
     (module doc) under ``result["bound"]``."""
     scorer = SequenceScorer.build(labeller or ctx.hd, seq.path, float(b.swath_half_width_m),
                                   float(b.eval_resolution_m))
-    if b.get("corner_round") is not None:   # override of the prior's corner shapes: one global k
+    if b.corner_round is not None:   # override of the prior's corner shapes: one global k
         prior_model, warnings = prior.model_for(ctx.sd, corner_params=False)
         prior_model = prior_model.copy_values(prior_model.mean, prior_model.var, corner_round=b.corner_round)
     else:
@@ -277,53 +295,47 @@ def summarise_bound(results: list[dict]) -> dict:
 
 
 # ---------------------------------------------------------------- setup
-def _prior(b) -> MapLitePrior:
-    path = ensure_prior(b.prior, b.get("prior_train_overrides"),
-                        log=lambda msg: console.print(f"[yellow]{msg}[/yellow]"))
-    return MapLitePrior.load(path)
-
-
-def _segmenter(cfg: DictConfig, resolution: float):
-    """The ONNX runtime segmenter of the trained BEV DeepLabv3 (trained when missing), as benchmark=bev_segmentation."""
-    from src.evaluation.bev_segmentation import _checkpoint
+def _segmenter(b: HDMapBenchmarkParams, resolution: float):
+    """The ONNX runtime segmenter of the trained BEV DeepLabv3 (``checkpoint``), as benchmark=bev_segmentation."""
+    from src.evaluation.bev_segmentation import segmenter_checkpoint
     from src.learning.bev_segmentation.module import BevSegmentationModule
     from src.learning.onnx_export import export_onnx
     from src.runtime.maplite2.segmentation.segmenter import BevSegmenter
 
-    b = cfg.benchmark
-    ckpt = _checkpoint(cfg)
+    ckpt = segmenter_checkpoint(b.checkpoint)
     module = BevSegmentationModule.load_from_checkpoint(str(ckpt), map_location="cpu").eval()
     onnx_path = Path(b.runs_dir) / "hdmap_benchmark" / "bev_deeplab.onnx"
     export_onnx(module, module.example_input_array, onnx_path, *module.onnx_io_names(),
                 metadata=module.onnx_metadata(), check_batch_sizes=(1,))
-    return BevSegmenter(onnx_path, resolution_m=resolution, threads=int(b.threads)), str(ckpt)
+    return BevSegmenter(onnx_path, resolution_m=resolution, threads=int(b.threads)), display_path(ckpt)
 
 
-def run_benchmark(cfg: DictConfig) -> dict:
+def run_benchmark(**benchmark) -> dict:
+    """`python evaluate.py benchmark=hdmap`: the keys of its config, see HDMapBenchmarkParams."""
     from src.learning.torch_threads import torch_threads
 
-    with torch_threads(cfg.benchmark.threads):
-        return _run(cfg)
+    b = from_mapping(HDMapBenchmarkParams, benchmark, "configs/benchmark/hdmap.yaml")
+    with torch_threads(b.threads):
+        return _run(b)
 
 
-def _run(cfg: DictConfig) -> dict:
-    b = cfg.benchmark
+def _run(b: HDMapBenchmarkParams) -> dict:
     wall0, cpu0 = time.time(), time.process_time()
     rows = [str(r) for r in b.rows]
     bad = [r for r in rows if r not in ROWS]
     if bad:
         raise ValueError(f"benchmark.rows: {bad} unknown; expected some of {list(ROWS)}")
-    dataset, contexts, seqs = read_sequences(b.data_root, tuple(b.splits), list(b.maps) if b.get("maps") else None)
+    dataset, contexts, seqs = read_sequences(b.data_root, tuple(b.splits), list(b.maps) if b.maps else None)
     if not seqs:
         raise ValueError(f"{b.data_root}: no sequence in splits {list(b.splits)}")
-    prior = _prior(b)
+    prior = MapLitePrior.load(b.prior)
     trained_on = set(prior.provenance.get("train_maps") or {})
     leak = sorted(trained_on & set(contexts))
     if leak:
         raise ValueError(f"{b.prior}: fitted on {leak}, which this benchmark evaluates; expected val / heldout "
                          "maps the prior never saw (provenance.train_maps)")
     params = load_params(b) if {"maplite2", "oracle"} & set(rows) else None
-    segmenter, ckpt = _segmenter(cfg, dataset.resolution_m) if "maplite2" in rows else (None, None)
+    segmenter, ckpt = _segmenter(b, dataset.resolution_m) if "maplite2" in rows else (None, None)
     labellers = {n: LabelRasterizer(c.hd) for n, c in contexts.items()}
     results, figures = [], []
     for seq in seqs:
@@ -340,13 +352,13 @@ def _run(cfg: DictConfig) -> dict:
                    sum(r["map"] == n for r in results), "split": contexts[n].split} for n in contexts}
     report.update({
         "sequences": results, "maps": per_map,
-        "settings": {"data_root": str(b.data_root), "splits": list(b.splits), "rows": rows,
+        "settings": {"data_root": display_path(b.data_root), "splits": list(b.splits), "rows": rows,
                      "std": "population (ddof 0) over the sequences",
-                     "prior": str(b.prior), "prior_train_maps": sorted(trained_on),
+                     "prior": display_path(b.prior), "prior_train_maps": sorted(trained_on),
                      "raw_osm_lane_width_m": float(b.raw_osm_lane_width_m),
                      "swath_half_width_m": float(b.swath_half_width_m), "eval_resolution_m": float(b.eval_resolution_m),
                      "delta_max_m": float(b.delta_max_m), "segmenter_checkpoint": ckpt,
-                     "corner_round": (float(b.corner_round) if b.get("corner_round") is not None
+                     "corner_round": (float(b.corner_round) if b.corner_round is not None
                                       else "prior file (per corner)" if prior.has_corner_params
                                       else f"prior file ({prior.corner_round:g})"),
                      "estimator": _params_dict(params), "sd_seeds": {n: c.seed for n, c in contexts.items()}},

@@ -1,14 +1,14 @@
-"""MapLite experiments of thesis 3.4.3-3.4.4 in the closed-loop world; Hydra targets.
+"""The MapLite benchmark of thesis 3.4.3-3.4.4 in the closed-loop world (src/sim/maplite/).
 
-- ``simulate_world`` (`python simulate.py world=maplite`): random-destination driving for ``km``;
-  writes ``maplite_sim.json`` and a picture of the run.
 - ``run_benchmark`` (`python evaluate.py benchmark=maplite`): Table 3.2 on a ~1.2 km test route
   (precision = RMSD between two runs, accuracy = RMSE against the reference path = the true
   centreline of the route, interventions per km) for the reference driver, MapLite and the four
   ablations of 3.4.4; Fig. 3-5 (map RMSE before/after registration over time); the random-
   destination test (>= 16 km, >= 100 intersections); a picture of one run; ``maplite.json``.
 
-Every MapLite configuration runs with the same latency model (StackParams: perception, then
+(`python simulate.py world=maplite`, one random-destination drive, is src.sim.maplite.generate.)
+
+Every MapLite configuration runs with the same latency model (src/sim/maplite/latency.py: perception, then
 100 ms when A* ran or 1.5 ms for fast_update, 3.3.4, in a serial pipeline that skips scans when
 busy); the ablation 'no_smart_replanning' runs A* on every map update, so it pays 100 ms on every
 scan, falls behind the 10 Hz lidar and drives on older paths.
@@ -19,28 +19,24 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import time
-from dataclasses import fields
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from src.maps import read_osm
-from src.maps.osm_reader import DRIVABLE
 from src.maps.sd_map import resample_polyline
 from src.runtime.maplite.stack import StackParams
-from src.runtime.maplite.planning.route_planner import RouteError
+from src.runtime.maplite.planning.road_graph import RouteError
 from src.sim.maplite.closed_loop import (
     RunLog,
     Scenario,
-    SimParams,
     drive,
     random_goal_sampler,
     start_pose_towards,
 )
-from src.sim.maplite.sensors import SensorParams
-from src.sim.maplite.vehicle import VehicleParams
-from src.sim.maplite.world import WorldParams
+from src.sim.maplite.generate import load_scenario, plot_run, single_thread
+from src.utils.config import from_mapping
 
 ABLATIONS = {
     "maplite": {},
@@ -49,38 +45,6 @@ ABLATIONS = {
     "neither": {"registration": False, "variational": False},
     "no_smart_replanning": {"smart_replanning": False},
 }
-
-
-def _dc(cls, d: dict | None, where: str):
-    d = dict(d or {})
-    names = {f.name for f in fields(cls)}
-    bad = set(d) - names
-    if bad:
-        raise ValueError(f"{where}: unknown keys {sorted(bad)}; expected some of {sorted(names)}")
-    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-
-
-def _single_thread() -> None:
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)      # tiny matrices: BLAS threads only contend (2-core machine)
-    except ImportError:
-        pass
-
-
-def load_scenario(scenario_cfg: dict, seed: int) -> tuple[Scenario, dict]:
-    cfg = dict(scenario_cfg)
-    path = cfg.get("map")
-    if not path:
-        raise ValueError("scenario.map: not set; expected an OSM .osm/.osm.bz2/.osm.pbf path")
-    highways = DRIVABLE - set(cfg.get("exclude_highways", []))
-    sd = read_osm(path, highways=highways, largest_component=True)
-    sc = Scenario(sd, _dc(WorldParams, cfg.get("world"), "scenario.world"), seed=seed)
-    parts = {"sensors": _dc(SensorParams, cfg.get("sensors"), "scenario.sensors"),
-             "vehicle": _dc(VehicleParams, cfg.get("vehicle"), "scenario.vehicle"),
-             "sim": _dc(SimParams, cfg.get("sim"), "scenario.sim")}
-    return sc, parts
 
 
 def pick_test_route(sc: Scenario, rng, length=(1000.0, 1500.0), min_intersections=8, tries=400,
@@ -134,7 +98,7 @@ _PARTS: dict = {}
 
 
 def _run_job(job):
-    _single_thread()
+    single_thread()
     kind, stack_cfg, seed, kw = job
     params = StackParams.from_dict(stack_cfg)
     t0 = time.perf_counter()
@@ -150,48 +114,15 @@ def _map_jobs(jobs, workers):
         return pool.map(_run_job, jobs, chunksize=1)
 
 
-def _prepare(cfg: dict):
+def _prepare(bench: MapLiteBenchmarkKeys):
     global _SC, _PARTS
-    _single_thread()
-    seed = int(cfg.get("seed", 0))
-    _SC, _PARTS = load_scenario(cfg.get("scenario", {}), seed)
-    StackParams.from_dict(cfg.get("stack"))          # validate before any run
-    return _SC, seed
+    single_thread()
+    _SC, _PARTS = load_scenario(bench.scenario, int(bench.seed))
+    StackParams.from_dict(bench.stack)          # validate before any run
+    return _SC, int(bench.seed)
 
 
 # ---- plotting ----------------------------------------------------------------------------
-def plot_run(sc: Scenario, log: RunLog, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    T = np.array(log.true_xy)
-    fig, ax = plt.subplots(figsize=(9, 9))
-    lo, hi = T.min(0) - 80, T.max(0) + 80
-    sel = np.all((sc.roads.points > lo) & (sc.roads.points < hi), axis=1)
-    ax.scatter(*sc.roads.points[sel].T, s=0.3, c="0.75", label="true road (centre)")
-    for e in sc.map.edges:
-        ax.plot(*e.polyline.T, "k-", lw=0.6)
-    ax.plot([], [], "k-", lw=0.6, label="SD map (OSM)")
-    ax.plot(*T.T, "b-", lw=1.2, label="driven path (MapLite)")
-    if log.odom_xy:
-        O = np.array(log.odom_xy)
-        ax.plot(*O.T, "g--", lw=1.0, label="odometry only (GPS start)")
-    if log.interventions:
-        iv = np.array(log.interventions)
-        ax.plot(iv[:, 1], iv[:, 2], "rx", ms=8, label="intervention")
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_aspect("equal")
-    ax.set_title(title)
-    ax.set_xlabel("x (m, local UTM)")
-    ax.set_ylabel("y (m)")
-    ax.legend(loc="best", fontsize=8)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
 def plot_rmse(log: RunLog, path: Path, t_max: float = 380.0) -> None:
     """Fig. 3-5 over the first ``t_max`` s of driving (the thesis shows 380 s), log scale."""
     import matplotlib
@@ -212,54 +143,59 @@ def plot_rmse(log: RunLog, path: Path, t_max: float = 380.0) -> None:
     plt.close(fig)
 
 
-# ---- Hydra targets -------------------------------------------------------------------------
-def simulate_world(**cfg) -> dict:
-    """`python simulate.py world=maplite`: MapLite to random destinations for ``km``."""
-    sc, seed = _prepare(cfg)
-    root = Path(cfg.get("root", "experiments/results"))
-    root.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
-    sampler = random_goal_sampler(sc, float(cfg.get("min_goal_distance", 400.0)))
-    ids = list(sc.map.nodes)
-    a = sc.map.nodes[ids[int(rng.integers(len(ids)))]].xy
-    goal = sampler(rng, np.array([*a, 0.0]))
-    start, _ = start_pose_towards(sc, a, goal)
-    log, wall = _run_job(("maplite", cfg.get("stack"), seed, {"start_pose": start, "goals": [goal],
-                                                              "min_km": float(cfg.get("km", 2.0)),
-                                                              "goal_sampler": sampler,
-                                                              "max_time": float(cfg.get("max_time", 1e9))}))
-    summary = {**log.summary(), "wall_s": round(wall, 1), "map": sc.map.source, "counts": log.counts}
-    (root / "maplite_sim.json").write_text(json.dumps(summary, indent=2, default=float))
-    plot_run(sc, log, root / "maplite_sim.png", f"MapLite closed loop: {summary['km']:.2f} km, "
-             f"{summary['interventions']} interventions")
-    return summary
+@dataclass(frozen=True)
+class MapLiteBenchmarkKeys:
+    """The keys of configs/benchmark/maplite.yaml, their only source (its comments say what each
+    means): a key not here is a misspelling, a key missing an error."""
+
+    name: str
+    scenario: dict
+    stack: dict
+    output: str
+    seed: int
+    route_length: tuple
+    route_min_intersections: int
+    random_km: float
+    random_min_intersections: int
+    random_seed_offsets: tuple
+    min_goal_distance: float
+    ablations: tuple
+    full_replan_latency_s: float
+    fast_update_latency_s: float
+    perception_latency_s: float
+    workers: int
 
 
 def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
     """`python evaluate.py benchmark=maplite`: Table 3.2, Fig. 3-5, random destinations, picture."""
-    cfg = {**(cfg_dict or {}), **kwargs}
-    sc, seed = _prepare(cfg)
-    out = Path(cfg.get("output", "experiments/results/maplite.json"))
+    bench = from_mapping(MapLiteBenchmarkKeys, {**(cfg_dict or {}), **kwargs}, "configs/benchmark/maplite.yaml")
+    sc, seed = _prepare(bench)
+    out = Path(bench.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    start, goal, route, n_int = pick_test_route(sc, rng, tuple(cfg.get("route_length", (1000.0, 1500.0))),
-                                                int(cfg.get("route_min_intersections", 8)))
+    route_length = tuple(float(x) for x in bench.route_length)
+    route_min_intersections = int(bench.route_min_intersections)
+    start, goal, route, n_int = pick_test_route(sc, rng, route_length, route_min_intersections)
     reference_path = sc.true_route(route.points)
-    base = dict(cfg.get("stack") or {})
-    latency = {"full_replan_latency": float(cfg.get("full_replan_latency_s", 0.1)),
-               "fast_update_latency": float(cfg.get("fast_update_latency_s", 0.0015)),
-               "perception_latency": float(cfg.get("perception_latency_s", 0.02))}
-    names = list(cfg.get("ablations", ["reference", *ABLATIONS]))
+    base = dict(bench.stack or {})
+    latency = {"full_replan_latency": float(bench.full_replan_latency_s),
+               "fast_update_latency": float(bench.fast_update_latency_s),
+               "perception_latency": float(bench.perception_latency_s)}
+    _PARTS["sim"] = replace(_PARTS["sim"], **latency)     # emulated compute time of every MapLite run
+    names = list(bench.ablations)
+    unknown = [n for n in names if n != "reference" and n not in ABLATIONS]
+    if unknown:
+        raise ValueError(f"benchmark.ablations: {unknown}; expected some of {['reference', *ABLATIONS]}")
     jobs, keys = [], []
     for name in names:
-        stack = dict(base, **ABLATIONS.get(name, {}), **latency)
+        stack = dict(base, **ABLATIONS.get(name, {}))
         kind = "reference" if name == "reference" else "maplite"
         for run in range(2):
             jobs.append((kind, stack, 1000 * seed + 10 * run + 1, {"start_pose": start, "goals": [goal]}))
             keys.append((name, run))
-    random_km = float(cfg.get("random_km", 16.0))
-    sampler = random_goal_sampler(sc, float(cfg.get("min_goal_distance", 400.0)))
-    offsets = [int(o) for o in cfg.get("random_seed_offsets", [0])] if random_km > 0 else []
+    random_km = float(bench.random_km)
+    sampler = random_goal_sampler(sc, float(bench.min_goal_distance))
+    offsets = [int(o) for o in bench.random_seed_offsets] if random_km > 0 else []
     if offsets and offsets[0] != 0:
         raise ValueError(f"benchmark.random_seed_offsets: {offsets}; expected a list starting with 0 "
                          "(the benchmark's own random run, reported as random_destinations)")
@@ -268,16 +204,15 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
         r_rng, r_route = rng, route
         if o:
             r_rng = np.random.default_rng(seed + o)
-            r_route = pick_test_route(sc, r_rng, tuple(cfg.get("route_length", (1000.0, 1500.0))),
-                                      int(cfg.get("route_min_intersections", 8)))[2]
+            r_route = pick_test_route(sc, r_rng, route_length, route_min_intersections)[2]
         g0 = sampler(r_rng, np.array([*r_route.points[0], 0.0]))
         s0, _ = start_pose_towards(sc, r_route.points[0], g0)
-        jobs.insert(0, ("maplite", dict(base, **latency), seed + o + 7, {"start_pose": s0, "goals": [g0], "min_km": random_km,
+        jobs.insert(0, ("maplite", dict(base), seed + o + 7, {"start_pose": s0, "goals": [g0], "min_km": random_km,
                                                          "goal_sampler": sampler,
-                                                         "min_intersections": int(cfg.get("random_min_intersections", 0))}))
+                                                         "min_intersections": int(bench.random_min_intersections)}))
         keys.insert(0, ("random", o))
     t0 = time.perf_counter()
-    results = _map_jobs(jobs, int(cfg.get("workers", 2)))
+    results = _map_jobs(jobs, int(bench.workers))
     logs = {k: r[0] for k, r in zip(keys, results)}
     walls = {f"{k[0]}/{k[1]}": round(r[1], 1) for k, r in zip(keys, results)}
 
@@ -325,8 +260,9 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
         plot_run(sc, ml, out.parent / "maplite_run.png", "MapLite on the test route: SD map, true road, driven and odometry paths")
     report["wall_s"] = {"total": round(time.perf_counter() - t0, 1), **walls}
     report["map"] = sc.map.source
-    report["config"] = {k: cfg.get(k) for k in ("seed", "route_length", "route_min_intersections", "random_km",
-                                                 "full_replan_latency_s", "fast_update_latency_s", "perception_latency_s")}
+    report["config"] = {k: getattr(bench, k) for k in ("seed", "route_length", "route_min_intersections", "random_km",
+                                                    "full_replan_latency_s", "fast_update_latency_s",
+                                                    "perception_latency_s")}
     out.write_text(json.dumps(report, indent=2, default=float))
     _write_table(report, out.with_suffix(".md"))
     return report

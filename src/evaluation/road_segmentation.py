@@ -12,19 +12,20 @@ For each model (SVM, SparseConvNet, PointNet) trained on the synthetic lidar wor
 Writes ``road_segmentation.json`` ({split: {model: {precision, recall, f1, accuracy, runtime_s}}}),
 ``road_segmentation.md`` (the table, with the thesis's numbers for reference) and
 ``road_segmentation_bev.png`` (bird's-eye view of the real test scan, prediction vs truth).
+The lidar world at ``data_root`` and each model's checkpoint (``checkpoints``) are read as they
+are; ``python evaluate.py benchmark=road_segmentation`` writes the world and trains a model
+(``train.py model=<name>``) first when missing (src/tasks/requirements.py).
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
 from rich.console import Console
 from rich.table import Table as RichTable
 
@@ -33,28 +34,55 @@ from src.evaluation.metrics.road_segmentation import Counts
 from src.learning.onnx_export import export_onnx
 from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
 from src.runtime.maplite.perception.road_segmenter import RoadSegmenter
-from src.learning.checkpoints import selected_checkpoint
 from src.learning.torch_threads import torch_threads
+from src.utils.config import from_mapping
 
 console = Console()
-ROOT = Path(__file__).resolve().parents[2]
 THESIS = {"sparseconv": (0.92, 0.84, 0.88, 0.97, 0.27), "svm": (0.91, 0.84, 0.87, 0.96, 0.19),
           "pointnet": (0.45, 0.79, 0.57, 0.83, 2.32)}
 LABELS = {"svm": "Linear SVM", "sparseconv": "SparseConvNet", "pointnet": "PointNet"}
 SPLITS = ("synthetic", "semantickitti_zero_shot", "semantickitti_finetuned")
 
 
-def _checkpoint(cfg: DictConfig, name: str) -> Path:
-    given = cfg.benchmark.checkpoints.get(name)
-    if given:
-        return Path(given)
-    run_dir = Path(cfg.benchmark.runs_dir) / f"road_{name}"
-    ckpt = selected_checkpoint(run_dir)
-    if not ckpt.is_file():
-        console.print(f"[yellow]{ckpt} missing: python train.py model={name}[/yellow]")
-        subprocess.run([sys.executable, "train.py", f"model={name}", f"data.root={cfg.benchmark.data_root}",
-                        f"hydra.run.dir={run_dir}"], cwd=ROOT, check=True)
-    return ckpt
+@dataclass(frozen=True)
+class Finetune:
+    """``finetune`` of configs/benchmark/road_segmentation.yaml: per network model, optimiser steps,
+    learning rate and points per step on the fine-tuning scan."""
+
+    steps: dict
+    lr: dict
+    max_points: dict
+
+
+@dataclass(frozen=True)
+class RoadBenchmarkParams:
+    """The keys of configs/benchmark/road_segmentation.yaml (its comments say what each means)."""
+
+    name: str
+    models: tuple
+    data_root: str
+    runs_dir: str
+    checkpoints: dict
+    semantickitti_dir: str
+    finetune_scan: str
+    test_scan: str
+    finetune: Finetune
+    limit_test_scans: int | None
+    threads: int
+    figure_model: str | None
+    output_dir: str
+
+
+def _checkpoint(b: RoadBenchmarkParams, name: str) -> Path:
+    """Model ``name``'s checkpoint file, which must exist (the evaluate task trains it first)."""
+    given = b.checkpoints.get(name)
+    if not given:
+        raise ValueError(f"benchmark.checkpoints.{name}: not set; `python evaluate.py benchmark=road_segmentation` "
+                         f"passes the trained model (train.py model={name}, trained there when missing)")
+    path = Path(given)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no {name} checkpoint; `python train.py model={name}` writes one")
+    return path
 
 
 def _load(name: str, ckpt: Path):
@@ -99,8 +127,7 @@ def _evaluate(predictor: _Predictor, scans) -> dict:
     return {**counts.metrics(), "runtime_s": float(np.median(times)), "scans": len(times)}
 
 
-def _finetune(cfg: DictConfig, name: str, ckpt: Path):
-    b = cfg.benchmark
+def _finetune(b: RoadBenchmarkParams, name: str, ckpt: Path):
     module = _load(name, ckpt)
     if name == "svm":
         ds = SemanticKittiDataset(b.semantickitti_dir, [b.finetune_scan])
@@ -160,21 +187,18 @@ def _markdown(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_benchmark(cfg: DictConfig) -> dict:
-    with torch_threads(cfg.benchmark.threads):
-        return _run(cfg)
+def run_benchmark(**benchmark) -> dict:
+    """`python evaluate.py benchmark=road_segmentation`: the keys of its config, see RoadBenchmarkParams."""
+    b = from_mapping(RoadBenchmarkParams, benchmark, "configs/benchmark/road_segmentation.yaml")
+    with torch_threads(b.threads):
+        return _run(b)
 
 
-def _run(cfg: DictConfig) -> dict:
-    b = cfg.benchmark
+def _run(b: RoadBenchmarkParams) -> dict:
     out_dir = Path(b.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     work = Path(b.runs_dir) / "road_benchmark"
     (work / "finetuned").mkdir(parents=True, exist_ok=True)
-    if not (Path(b.data_root) / "split.csv").is_file():
-        from src.sim.lidar.dataset import generate_dataset
-
-        generate_dataset(str(b.data_root))
     synth = SyntheticLidarDataset(b.data_root, "test", limit=b.limit_test_scans)
     synth_scans = [synth._load(i) for i in range(len(synth))]
     real = SemanticKittiDataset(b.semantickitti_dir, [b.test_scan])._load(0)
@@ -182,11 +206,11 @@ def _run(cfg: DictConfig) -> dict:
     results = {split: {} for split in SPLITS}
     finetuned_road = {}
     for name in b.models:
-        ckpt = _checkpoint(cfg, name)
+        ckpt = _checkpoint(b, name)
         predictor = _Predictor(name, _load(name, ckpt), work, int(b.threads))
         results["synthetic"][name] = _evaluate(predictor, synth_scans)
         results["semantickitti_zero_shot"][name] = _evaluate(predictor, [real])
-        tuned = _Predictor(name, _finetune(cfg, name, ckpt), work / "finetuned", int(b.threads))
+        tuned = _Predictor(name, _finetune(b, name, ckpt), work / "finetuned", int(b.threads))
         results["semantickitti_finetuned"][name] = _evaluate(tuned, [real])
         finetuned_road[name] = tuned(real)[0]
         console.print(f"{name}: " + ", ".join(f"{s} F1 {results[s][name]['f1']:.3f}" for s in SPLITS))

@@ -1,4 +1,4 @@
-"""Export a torch model to ONNX with metadata and check onnxruntime against torch (SPEC section 5).
+"""Export a torch model to ONNX with metadata and check onnxruntime against torch (ARCHITECTURE.md "Data flow").
 
 The metadata (input shape, normalisation, window size, class names, code version, config) is
 stored as ONNX ``metadata_props`` with JSON values; ``src.runtime.onnx_model`` reads it back on

@@ -1,4 +1,4 @@
-"""Training precision on the CPU: keep bf16 autocast only where the CPU has bf16 units (SPEC section 5).
+"""Training precision on the CPU: keep bf16 autocast only where the CPU has bf16 units.
 
 ``trainer=cpu_bf16`` (the BEV segmenter's CPU default, thesis 4.3.2) trains about 2.4x faster per step
 than float32 on a CPU with AMX or AVX512-BF16, and several times slower on one without, where the

@@ -1,6 +1,6 @@
 """Run a block with a given number of torch intra-op threads, restoring the caller's afterwards.
 
-Used by the evaluate.py benchmarks that time models on one thread (SPEC: speed on one core) so that
+Used by the evaluate.py benchmarks that time models on one thread (speed on one core) so that
 an in-process caller (a test, a sweep) keeps its own setting.
 """
 

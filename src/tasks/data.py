@@ -1,5 +1,6 @@
-"""The GROUNDED data step shared by train/evaluate: find the dataset at ``data.root`` or generate
-the synthetic default there, then (for training) pack every run (SPEC sections 3-4)."""
+"""The GROUNDED data step shared by train/evaluate (thesis 6.4; ARCHITECTURE.md, "Data flow"):
+find the dataset at ``data.root`` or generate the synthetic default there, then (for training and
+the LGPR localizers' benchmark) pack every run into ``data.packed_dir``."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 from rich.console import Console
+
+from src.utils.paths import display_path
 
 console = Console()
 
@@ -19,7 +22,7 @@ def ensure_grounded(cfg: DictConfig):
 
     root = Path(cfg.data.root)
     if not (root / "runs.csv").exists():
-        if not cfg.data.get("generate_if_missing", False) or "synthetic" not in cfg:
+        if not cfg.data.generate_if_missing:
             raise FileNotFoundError(
                 f"{root}/runs.csv: no GROUNDED dataset at data.root; point data.root at the folder holding runs.csv"
             )
@@ -28,17 +31,22 @@ def ensure_grounded(cfg: DictConfig):
     return GroundedDataset(root)
 
 
+def packed_root(cfg: DictConfig) -> Path:
+    """Where :func:`pack_grounded` packs the dataset of ``data.root``: ``data.packed_dir/<its folder name>``."""
+    return Path(cfg.data.packed_dir) / Path(cfg.data.root).resolve().name
+
+
 def pack_grounded(cfg: DictConfig) -> dict:
-    """Pack all runs of the dataset into ``data.packed_dir/<dataset folder>/run_XXXX`` (resumable)."""
+    """Pack all runs of the dataset into ``packed_root(cfg)/run_XXXX`` (resumable)."""
     from src.data.grounded.packer import pack_run
 
     dataset = ensure_grounded(cfg)
     root = Path(cfg.data.root)
-    packed_root = Path(cfg.data.packed_dir) / root.resolve().name
-    kinds = tuple(cfg.data.get("kinds", ("gmr",)))
+    packed = packed_root(cfg)
+    kinds = tuple(cfg.data.kinds)
     frames = 0
     for info in dataset.runs:
-        frames += len(pack_run(dataset, info.run_id, packed_root / info.dirname, kinds=kinds))
-    summary = {"root": str(root), "runs": len(dataset.runs), "frames": frames, "packed": str(packed_root)}
-    console.print(f"[bold]data[/bold]: {summary['runs']} runs, {frames} LGPR frames packed in {packed_root}")
+        frames += len(pack_run(dataset, info.run_id, packed / info.dirname, kinds=kinds))
+    summary = {"root": display_path(root), "runs": len(dataset.runs), "frames": frames, "packed": display_path(packed)}
+    console.print(f"[bold]data[/bold]: {summary['runs']} runs, {frames} LGPR frames packed in {packed}")
     return summary

@@ -1,4 +1,5 @@
-"""`python export.py model=<name> ckpt_path=...`: Lightning checkpoint -> ONNX with metadata (SPEC section 5).
+"""`python export.py model=<name> ckpt_path=...`: Lightning checkpoint -> ONNX with metadata
+(ARCHITECTURE.md, "Data flow").
 
 The LightningModule named by ``model._target_`` provides ``example_input_array`` and may provide
 ``onnx_io_names() -> (inputs, outputs)`` and ``onnx_metadata() -> dict``; the model's config is
@@ -32,7 +33,7 @@ def run(cfg: DictConfig) -> str:
     inputs, outputs = model.onnx_io_names() if hasattr(model, "onnx_io_names") else (["input"], ["output"])
     metadata = model.onnx_metadata() if hasattr(model, "onnx_metadata") else {}
     metadata["config"] = OmegaConf.to_container(cfg.model, resolve=True)
-    out = Path(cfg.output_path) if cfg.get("output_path") else ckpt.with_suffix(".onnx")
+    out = Path(cfg.output_path) if cfg.output_path else ckpt.with_suffix(".onnx")
     report = export_onnx(model, example, out, inputs, outputs, metadata=metadata, opset=cfg.opset, atol=cfg.atol)
     console.print(f"[bold]export[/bold]: {report.path} (onnxruntime vs torch max |diff| {report.max_abs_diff:.2e})")
     return report.path

@@ -1,12 +1,16 @@
-"""`python train.py model=<name>`: the data step, then Lightning training (SPEC section 5).
+"""`python train.py model=<name>`: the data step, then Lightning training (ARCHITECTURE.md, "Data flow").
 
-1. Data step: make sure the GROUNDED dataset at ``data.root`` exists (generating the synthetic
-   default there when it has no runs.csv and ``data.generate_if_missing``), then pack every run's
-   per-frame files into memory-mapped arrays under ``data.packed_dir`` (resumable, atomic).
-2. Training: instantiate ``data`` (a LightningDataModule), ``model`` (a LightningModule), loggers,
+1. Data step (src/tasks/requirements.py ``training_data``): write what the configured datamodule
+   reads and is missing. LGPRNet windows: the GROUNDED dataset at ``data.root`` (the synthetic
+   default generated there when it has no runs.csv and ``data.generate_if_missing``), every run's
+   per-frame files packed into memory-mapped arrays under ``data.packed_dir`` (resumable, atomic).
+   BEV segmenter: the BEV world at ``data.root`` (``simulate.py world=${data.world}``); road
+   segmenters: the lidar world (``simulate.py world=lidar``). ``data_only=true`` runs the GROUNDED
+   data step alone and stops.
+2. Training: instantiate ``data`` (a LightningDataModule; ``data.generate_if_missing`` is the data
+   step's, not passed on), ``model`` (a LightningModule), loggers,
    callbacks and the Trainer from their config groups, fit (resuming from ``ckpt_path``), and
-   optionally test. A model config without ``_target_`` has no network yet: the task stops
-   after the data step and says so.
+   optionally test.
 3. Estimator fits (no Lightning, no data step): a model config holding ``fit`` (with a
    ``_target_``) is fitted by calling it, e.g. ``model=maplite_prior`` (the MapLite prior,
    src/runtime/maplite2/hdmap/prior.py); its summary is printed.
@@ -22,6 +26,7 @@ from rich.console import Console
 
 from src.tasks.data import pack_grounded
 from src.tasks.instantiate import instantiate_group
+from src.tasks.requirements import datamodule_config, training_data
 
 console = Console()
 
@@ -32,9 +37,9 @@ def _cpu_precision(cfg: DictConfig) -> None:
 
     from src.learning.precision import cpu_has_bf16, resolve_cpu_precision
 
-    if not str(cfg.trainer.get("precision", "")).startswith("bf16"):
+    if not str(cfg.trainer.precision).startswith("bf16"):
         return
-    precision, note = resolve_cpu_precision(cfg.trainer.precision, str(cfg.trainer.get("accelerator", "auto")),
+    precision, note = resolve_cpu_precision(cfg.trainer.precision, str(cfg.trainer.accelerator),
                                             torch.cuda.is_available(), cpu_has_bf16())
     if note:
         console.print(f"[yellow]{note}[/yellow]")
@@ -48,19 +53,19 @@ def fit(cfg: DictConfig) -> float | None:
 
     L.seed_everything(cfg.seed, workers=True)
     _cpu_precision(cfg)
-    datamodule = hydra.utils.instantiate(cfg.data, _recursive_=False)
+    datamodule = hydra.utils.instantiate(datamodule_config(cfg.data), _recursive_=False)
     model = hydra.utils.instantiate(cfg.model, _recursive_=False)
     trainer = hydra.utils.instantiate(
-        cfg.trainer, callbacks=instantiate_group(cfg.get("callbacks")), logger=instantiate_group(cfg.get("logger"))
+        cfg.trainer, callbacks=instantiate_group(cfg.callbacks), logger=instantiate_group(cfg.logger)
     )
-    if cfg.get("train", True):
-        trainer.fit(model=model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
-    if cfg.get("test", False):
+    if cfg.train:
+        trainer.fit(model=model, datamodule=datamodule, ckpt_path=cfg.ckpt_path)
+    if cfg.test:
         best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else None
         trainer.test(model=model, datamodule=datamodule, ckpt_path=best or None)
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     console.print(f"[bold]train[/bold]: done; metrics {metrics}")
-    value = metrics.get(cfg.get("monitor", ""))
+    value = metrics.get(cfg.monitor)
     return value
 
 
@@ -81,14 +86,13 @@ def run(cfg: DictConfig) -> float | None:
     if "fit" in cfg.model and "_target_" in cfg.model.fit:
         fit_estimator(cfg)
         return None
-    if cfg.get("data_only", False) or ("root" in cfg.data and "_target_" not in cfg.data):
+    if cfg.data_only:
         pack_grounded(cfg)
-    if cfg.get("data_only", False):
         return None
     if "_target_" not in cfg.model:
-        console.print(
-            f"[yellow]model '{cfg.model.get('name', '?')}' has no network in this version (LGPRNet lands with "
-            "issue #3); stopping after the data step.[/yellow]"
-        )
-        return None
+        raise ValueError(f"model '{cfg.model.get('name', '?')}': config has neither _target_ (a LightningModule) "
+                         "nor fit._target_ (an estimator fit)")
+    if "_target_" not in cfg.data:
+        raise ValueError("data: config has no _target_ naming a LightningDataModule")
+    training_data(cfg)
     return fit(cfg)

@@ -15,14 +15,14 @@ and ONNX metadata. Crops are drawn from per-(seed, epoch, index) generators by t
 the main process, so runs are deterministic by ``seed`` whatever ``num_workers``; ``oversample``
 ({class: factor}) draws the train frames that contain a class factor x as often (ours: intersections
 exist only in one train map).
-``prepare_data`` writes the BEV world (``python simulate.py world=<world>``, default ``bev``) when
-``root`` has no manifest and ``generate_if_missing``.
+``prepare_data`` only checks that ``root`` holds a BEV world (its manifest) and names the command
+that writes it (``python simulate.py world=<world> world.root=<root>`` plus ``world_overrides``);
+``python train.py model=bev_deeplab`` runs that command first when ``data.generate_if_missing``
+(the train task's data step, src/tasks/requirements.py; not an argument here).
 """
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import lightning as L
@@ -38,8 +38,6 @@ from src.data.bev.frames import (
     read_bev_dataset,
 )
 from src.runtime.maplite2.segmentation.segmenter import no_data, normalise
-
-ROOT = Path(__file__).resolve().parents[3]
 
 
 def channel_stats(maps: list[BevMap], n_classes: int, max_frames: int = 64) -> dict:
@@ -181,11 +179,12 @@ def _collate(items: list[dict]) -> dict:
 
 
 class BevDataModule(L.LightningDataModule):
-    def __init__(self, root: str = "data/bev_synth", generate_if_missing: bool = True, crop: int | None = 128,
-                 batch_size: int = 8, crops_per_epoch: int = 256, val_batch_size: int = 2, limit_val: int | None = 16,
-                 limit_test: int | None = None, rotate: bool = True, flip: bool = True, min_valid: float = 0.25,
-                 stats_frames: int = 64, num_workers: int = 0, seed: int = 0, world_overrides: list | None = None,
-                 oversample: dict | None = None, world: str = "bev"):
+    def __init__(self, root: str, crop: int | None = None, batch_size: int = 2, crops_per_epoch: int = 352,
+                 val_batch_size: int = 2, limit_val: int | None = 16, limit_test: int | None = None,
+                 rotate: bool = True, flip: bool = True, min_valid: float = 0.25, stats_frames: int = 64,
+                 num_workers: int = 0, seed: int = 0, world_overrides: tuple = (), oversample: dict | None = None,
+                 world: str = "bev_osm"):
+        """Defaults are configs/data/bev.yaml's (the reasons are there); ``root`` has none: the world's folder."""
         super().__init__()
         from src.learning.road_segmentation.datamodule import plain
 
@@ -198,16 +197,16 @@ class BevDataModule(L.LightningDataModule):
         self.save_hyperparameters()
         self.stats: dict | None = None
 
-    def prepare_data(self) -> None:
+    def world_command(self) -> str:
+        """The command that writes this datamodule's BEV world at ``root``."""
         h = self.hparams
-        if (Path(h.root) / MANIFEST).is_file():
-            return
-        if not h.generate_if_missing:
-            raise FileNotFoundError(f"{h.root}/{MANIFEST}: no BEV dataset; run `python simulate.py world={h.world}`")
-        cmd = [sys.executable, "simulate.py", f"world={h.world}", f"world.root={Path(h.root).resolve()}",
-               *(h.world_overrides or [])]
-        print(f"BEV dataset missing at {h.root}: {' '.join(cmd[1:])}", flush=True)
-        subprocess.run(cmd, cwd=ROOT, check=True)
+        return " ".join(["python simulate.py", f"world={h.world}", f"world.root={Path(h.root).resolve()}",
+                         *(h.world_overrides or [])])
+
+    def prepare_data(self) -> None:
+        if not (Path(self.hparams.root) / MANIFEST).is_file():
+            raise FileNotFoundError(f"{self.hparams.root}/{MANIFEST}: no BEV dataset; run `{self.world_command()}` "
+                                    "(train.py runs it first with data.generate_if_missing=true)")
 
     def setup(self, stage: str | None = None) -> None:
         h = self.hparams

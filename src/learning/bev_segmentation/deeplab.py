@@ -11,7 +11,7 @@ as torchvision's DeepLabV3 does). Backbones:
   configured output stride;
 - ``mobilenet_v3_large``: torchvision's deeplabv3_mobilenet_v3_large (output stride 16).
 
-``decoder: true`` (ours, off in the thesis-sized config) adds a small DeepLabv3+-style decoder
+``decoder: true`` (ours; off by default, the thesis's plain head; on in both model configs) adds a small DeepLabv3+-style decoder
 (``FineDecoder``): the head's features are fused with the stride-4 ``layer1`` features and then
 with the input frame at full resolution before the classifier. At 0.2 m a lane line is one cell
 wide, and logits upsampled bilinearly from stride 8 or 16 cannot resolve it.
@@ -155,9 +155,11 @@ def load_pretrained(model: DeepLabV3, path: str | Path, backbone: str) -> int:
 
 
 class BevDeepLab(nn.Module):
+    # Defaults: the net of configs/model/bev_deeplab.yaml (CPU-sized; tests/test_config_defaults.py);
+    # DeepLabv3 of the thesis: output stride 8, rates 12/24/36, 256 head channels, no decoder.
     def __init__(self, backbone: str = "resnet18", in_channels: int = len(CHANNELS), num_classes: int = 4,
-                 weights_path: str | None = None, aux: bool = False, output_stride: int = 8,
-                 head_channels: int = 256, atrous_rates: tuple[int, ...] = (12, 24, 36), decoder: bool = False):
+                 weights_path: str | None = None, aux: bool = False, output_stride: int = 16,
+                 head_channels: int = 128, atrous_rates: tuple[int, ...] = (6, 12, 18), decoder: bool = False):
         super().__init__()
         if backbone not in BACKBONES:
             raise ValueError(f"model.net.backbone: {backbone!r}, expected one of {BACKBONES}")

@@ -107,7 +107,10 @@ class WeightEma:
 
 
 class BevSegmentationModule(L.LightningModule):
-    def __init__(self, name: str = "bev_deeplab", net: dict | None = None, lr: float = 1e-3,
+    # Defaults: configs/model/bev_deeplab.yaml's values (tests/test_config_defaults.py), except the
+    # training extras beyond the thesis's plain cross-entropy, off here and on in the config: epochs
+    # (None = trainer.max_epochs), class_weights, dice_weight / dice_classes, ema_decay, channels_last.
+    def __init__(self, name: str = "bev_deeplab", net: dict | None = None, lr: float = 2e-3,
                  weight_decay: float = 1e-4, schedule: str = "cosine", warmup_frac: float = 0.05,
                  epochs: int | None = None, class_weights: str | list | None = None,
                  class_weight_power: float = 0.5, aux_weight: float = 0.4, dice_weight: float = 0.0,

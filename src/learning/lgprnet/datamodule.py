@@ -1,7 +1,9 @@
 """LightningDataModule of LGPRNet windows (thesis 5.6.3; samples from ``src.learning.lgprnet.windows``).
 
-``prepare_data`` runs the GROUNDED data step of ``src.tasks.data`` (generate the synthetic
-default if ``root`` holds no runs.csv, pack every run). Each item of a split's dataset is a whole
+The packed runs are read as they are: ``python train.py model=lgprnet`` packs the dataset at
+``root`` into ``packed_dir`` first (the GROUNDED data step, src/tasks/data.py, which also reads
+``data.generate_if_missing``, not an argument here); ``prepare_data`` only checks that the packs
+exist and names that command when they do not. Each item of a split's dataset is a whole
 batch drawn from ``np.random.default_rng([seed, split, index])``, so batches do not depend on the
 number of workers; the training sampler shifts the indices by epoch (Lightning calls
 ``set_epoch``), so every epoch sees fresh windows and a rerun with the same seed sees the same.
@@ -16,7 +18,6 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from src.learning.lgprnet.windows import RouteSplit, WindowSampler, select_pairs
@@ -60,14 +61,12 @@ class LGPRWindowDataModule(L.LightningDataModule):
     """LGPRNet windows from packed GROUNDED runs, split by route (Table A.1 spirit)."""
 
     def __init__(self, root: str, packed_dir: str, routes: Mapping[str, Any], geometry: Mapping[str, Any],
-                 kinds=("gmr",), generate_if_missing: bool = True, synthetic: Mapping | None = None,
-                 batch_size: int = 64, train_batches: int = 200, val_batches: int = 20, test_batches: int = 40,
-                 miss_fraction: float = 0.25, miss_margin_m=(0.5, 3.5), array_offset_m: float = 1.10, pairs_per_batch: int = 8,
-                 num_workers: int = 0, seed: int = 0, **_ignored):
+                 kinds=("gmr",), batch_size: int = 64, train_batches: int = 100, val_batches: int = 8,
+                 test_batches: int = 32, miss_fraction: float = 0.25, miss_margin_m=(0.5, 3.5),
+                 array_offset_m: float = 1.10, pairs_per_batch: int = 8, num_workers: int = 0, seed: int = 0):
+        """Defaults are configs/data/lgpr_windows.yaml's (batches per epoch CPU-sized there)."""
         super().__init__()
-        self.root, self.packed_dir = Path(root), Path(packed_dir)
-        self.kinds, self.generate_if_missing = tuple(kinds), generate_if_missing
-        self.synthetic = OmegaConf.to_container(synthetic, resolve=True) if OmegaConf.is_config(synthetic) else synthetic
+        self.root, self.packed_dir, self.kinds = Path(root), Path(packed_dir), tuple(kinds)
         self.split = RouteSplit(*(tuple(int(r) for r in routes[k]) for k in ("train", "val", "test")))
         self.geom = WindowGeometry(**dict(geometry))
         self.batch_size, self.num_workers, self.seed = batch_size, num_workers, seed
@@ -81,13 +80,12 @@ class LGPRWindowDataModule(L.LightningDataModule):
         return self.packed_dir / self.root.resolve().name
 
     def prepare_data(self) -> None:
-        from src.tasks.data import pack_grounded
+        from src.data.grounded.packer import MANIFEST
 
-        cfg = {"data": {"root": str(self.root), "packed_dir": str(self.packed_dir), "kinds": list(self.kinds),
-                        "generate_if_missing": self.generate_if_missing}}
-        if self.synthetic is not None:
-            cfg["synthetic"] = self.synthetic
-        pack_grounded(OmegaConf.create(cfg))
+        if not any(self.packed_root.glob(f"run_*/{MANIFEST}")):
+            raise FileNotFoundError(f"{self.packed_root}: no packed GROUNDED runs; run `python train.py data_only=true "
+                                    f"data.root={self.root} data.packed_dir={self.packed_dir}` (python train.py "
+                                    "model=lgprnet packs them before training)")
 
     def sampler(self, split: str) -> WindowSampler:
         if split not in self.samplers:

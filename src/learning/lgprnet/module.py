@@ -12,7 +12,6 @@ in-window probability.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import lightning as L
 import numpy as np
@@ -63,14 +62,22 @@ def error_summary(err: np.ndarray) -> dict[str, float]:
 class LGPRNetModule(L.LightningModule):
     """Trains ``LGPRNet``; see module docstring. Window constants live in ``geometry``."""
 
-    def __init__(self, geometry: dict, num_channels: int = 11, num_depth_bins: int = 369, width: float = 1.0,
-                 aux_hidden: int = 1024, dropout: float = 0.4, aux_dropout: float = 0.7,
-                 stem_width: float | None = None, conv1_stride: Sequence[int] = (1, 2),
+    # Defaults: the values of configs/model/lgprnet.yaml (the CPU-sized network, tests/test_config_defaults.py),
+    # the thesis-sized one (experiment=lgprnet_full) in the comments. Off by default, on in the config:
+    # stem_width (None = width), pairing_shifts, corr_shifts, lateral_refine=False, torch_threads.
+    def __init__(self, geometry: dict, num_channels: int = 11, num_depth_bins: int = 369,
+                 width: float = 0.125,                    # thesis: 1.0, GoogLeNet's widths
+                 aux_hidden: int = 64,                    # thesis: 1024, GoogLeNet's aux fc
+                 dropout: float = 0.1,                    # thesis: 0.4, GoogLeNet's
+                 aux_dropout: float = 0.1,                # thesis: 0.7, GoogLeNet's
+                 stem_width: float | None = None, conv1_stride: Sequence[int] = (1, 3),   # thesis-sized: (1, 2)
                  pairing_shifts: Sequence[int] = (), corr_shifts: Sequence[float] = (),
-                 corr_stretches: Sequence[float] = (1.0,), corr_hidden: int = 128, lateral_refine: bool = True,
+                 corr_stretches: Sequence[float] = (0.917, 0.943, 0.971, 1.0, 1.03, 1.06, 1.09),
+                 corr_hidden: int = 128, lateral_refine: bool = True,
                  loss_weights: Sequence[float] = (0.5, 0.25, 0.25), pose_weights: Sequence[float] = EQ61_WEIGHTS,
-                 in_window_weight: float = 0.5, lr: float = 1e-3, weight_decay: float = 1e-4,
-                 torch_threads: int | None = None, name: str = "lgprnet", **_ignored: Any):
+                 in_window_weight: float = 0.5,
+                 lr: float = 3e-3,                        # thesis-sized: 1e-3
+                 weight_decay: float = 1e-4, torch_threads: int | None = None, name: str = "lgprnet"):
         super().__init__()
         # plain containers, so checkpoints load with torch.load(weights_only=True) (no omegaconf types)
         geometry, loss_weights, pose_weights = _plain(geometry), _plain(loss_weights), _plain(pose_weights)

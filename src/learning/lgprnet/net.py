@@ -23,13 +23,10 @@ default training the trunk alone does not (its lateral output stayed at the wind
 baseline), and the explicit correlations give the heads the peak positions to interpolate.
 
 With ``lateral_refine=False`` (the default config) the lateral output is the correlation peak
-itself and the fc has three outputs (longitudinal, rotation, in-window). Why: on held-out windows
-whose target lies near a window frame (what the runtime's window phases deliver,
-``src.runtime.lgpr.lgprnet_localizer``) the fc's lateral offset made the lateral error worse, not
-better (mean |e| clear 0.026 against the peak's 0.025 m, snow 0.021 against 0.018 m, val route;
-the default CPU training fits it to the heavy tail of targets between frames), while the peak is
-sub-channel already (its parabola through the 0.5-channel steps; finer steps, the best frame's own
-profile or a linear-domain parabola changed the error by 1 mm or less).
+itself and the fc has three outputs (longitudinal, rotation, in-window): on held-out windows the
+fc's lateral offset made the lateral error worse, while the peak is sub-channel already (its
+parabola through the 0.5-channel steps). Measurements: experiments/README.md, "LGPRNet: the
+lateral output".
 
 Channel widths are GoogLeNet's (torchvision ``Inception`` blocks are reused) times ``width``
 (conv1/conv2 times ``stem_width``); ``width=1`` is the thesis-sized network, smaller values keep

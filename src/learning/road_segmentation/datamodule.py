@@ -1,10 +1,12 @@
 """LightningDataModule for lidar road segmentation: the same data for the SVM, SparseConvNet and PointNet (thesis 3.4.2).
 
-``source=synthetic`` (default) reads the lidar world's train/val/test splits from ``root``,
-generating the world there first (``src.sim.lidar.dataset`` defaults, the values of
-configs/world/lidar.yaml) when ``generate_if_missing`` and it has no split.csv.
-``source=semantickitti`` reads real scans (fine-tuning: train on ``train_scans``, test on
-``test_scans``). Batches hold one scan each (scans differ in size).
+``source=synthetic`` (default) reads the lidar world's train/val/test splits from ``root``;
+``prepare_data`` only checks that it is there and names the command that writes it
+(``python simulate.py world=lidar``; ``python train.py model=<svm|pointnet|sparseconv>`` runs it
+first when ``data.generate_if_missing``, src/tasks/requirements.py). ``source=semantickitti``
+reads real scans from ``semantickitti_dir`` (None: ``<real data>/lidar_semantickitti``,
+src.utils.paths.real_data_dir; fine-tuning: train on ``train_scans``, test on ``test_scans``).
+Batches hold one scan each (scans differ in size).
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from pathlib import Path
 import lightning as L
 from torch.utils.data import DataLoader
 
-from src.learning.road_segmentation.dataset import SemanticKittiDataset, SyntheticLidarDataset
+from src.learning.road_segmentation.dataset import SPLIT_FILE, SemanticKittiDataset, SyntheticLidarDataset
+from src.utils.paths import real_data_dir
 
 
 def plain(value):
@@ -29,26 +32,28 @@ def _first(batch):
 
 
 class LidarDataModule(L.LightningDataModule):
-    def __init__(self, root: str = "data/lidar_synth", source: str = "synthetic", generate_if_missing: bool = True,
-                 max_points: int | None = 30000, window: tuple[int, int] = (1, 9), limit_train: int | None = None,
-                 limit_val: int | None = None, limit_test: int | None = None,
-                 semantickitti_dir: str = "../shared/data/real/lidar_semantickitti",
+    def __init__(self, root: str | None = None, source: str = "synthetic", max_points: int | None = 30000,
+                 window: tuple[int, int] = (1, 9), limit_train: int | None = None, limit_val: int | None = None,
+                 limit_test: int | None = None, semantickitti_dir: str | None = None,
                  train_scans: tuple[str, ...] = ("000000",), val_scans: tuple[str, ...] = ("000000",),
                  test_scans: tuple[str, ...] = ("000001",), num_workers: int = 0, seed: int = 0):
+        """``root``: the lidar world's folder (required with source=synthetic)."""
         super().__init__()
         window, train_scans, val_scans, test_scans = (plain(v) for v in (window, train_scans, val_scans, test_scans))
         if source not in ("synthetic", "semantickitti"):
             raise ValueError(f"data.source: {source!r}, expected 'synthetic' or 'semantickitti'")
+        if source == "synthetic" and root is None:
+            raise ValueError("data.root: None; source=synthetic reads the lidar world's folder (e.g. data/lidar_synth)")
+        if semantickitti_dir is None:
+            semantickitti_dir = str(real_data_dir() / "lidar_semantickitti")
         self.save_hyperparameters()
 
     def prepare_data(self) -> None:
         h = self.hparams
-        if h.source == "synthetic" and not (Path(h.root) / "split.csv").is_file():
-            if not h.generate_if_missing:
-                raise FileNotFoundError(f"{h.root}/split.csv: no lidar dataset; run `python simulate.py world=lidar`")
-            from src.sim.lidar.dataset import generate_dataset
-
-            generate_dataset(str(h.root), seed=h.seed)
+        if h.source == "synthetic" and not (Path(h.root) / SPLIT_FILE).is_file():
+            raise FileNotFoundError(f"{Path(h.root) / SPLIT_FILE}: no lidar world; run `python simulate.py world=lidar "
+                                    f"world.root={Path(h.root).resolve()}` (python train.py runs it first with "
+                                    "data.generate_if_missing=true)")
 
     def _dataset(self, stage: str):
         h = self.hparams

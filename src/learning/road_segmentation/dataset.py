@@ -22,9 +22,12 @@ from src.data.lidar.semantickitti import read_semantickitti
 from src.runtime.maplite.perception.road_features import road_features
 
 
+SPLIT_FILE = "split.csv"   # scan,split,kind rows of the lidar world (src.sim.lidar.dataset)
+
+
 def read_split(root: str | Path, split: str) -> list[str]:
     """Scan names of ``split`` in ``root/split.csv``."""
-    path = Path(root) / "split.csv"
+    path = Path(root) / SPLIT_FILE
     if not path.is_file():
         raise LidarFormatError(f"{path}: split file not found (run `python simulate.py world=lidar`)")
     with open(path, newline="") as fp:

@@ -138,7 +138,9 @@ class RoadSVMModule(_RoadMetrics, L.LightningModule):
 
 
 class RoadNetModule(_RoadMetrics, L.LightningModule):
-    def __init__(self, name: str = "pointnet", arch: str = "pointnet", net: dict | None = None, lr: float = 1e-3,
+    # Defaults: configs/model/pointnet.yaml's values (tests/test_config_defaults.py); epochs None =
+    # trainer.max_epochs. configs/model/sparseconv.yaml sets its own name, arch, lr and epochs.
+    def __init__(self, name: str = "pointnet", arch: str = "pointnet", net: dict | None = None, lr: float = 2e-3,
                  weight_decay: float = 1e-4, window: tuple[int, int] = DEFAULT_WINDOW, n_lasers: int = 64,
                  epochs: int | None = None):
         super().__init__()

@@ -3,6 +3,8 @@
 ``Scenario`` holds what every run shares (SD map, true roads, distance transform, road graph).
 ``drive`` runs one vehicle through a list of goals: sensors -> MapLiteStack (or the reference
 driver) -> PID actuator commands -> kinematic bicycle, at ``dt``; lidar scans every ``scan_period``.
+The stack's compute time is emulated by src/sim/maplite/latency.py (``SimParams`` latencies, all
+zero by default: paths apply at once).
 
 A road departure (rear-axle centre farther than the road's half width from the true centreline)
 is an intervention (3.4.4): it is counted and the safety driver puts the car back on the nearest
@@ -27,8 +29,9 @@ from src.runtime.maplite.stack import MapLiteStack, StackParams
 from src.runtime.maplite.planning.mission import ARRIVED
 from src.runtime.control.pid import PID
 from src.runtime.control.pure_pursuit import PurePursuit
-from src.runtime.maplite.planning.route_planner import RoadGraph, RouteError
+from src.runtime.maplite.planning.road_graph import RoadGraph, RouteError
 from src.runtime.control.speed_control import DynamicSpeedController, speed_law
+from src.sim.maplite.latency import ComputeLatency, DelayedPipeline
 from src.sim.maplite.sensors import Lidar, Odometer, SensorParams, gps_fix
 from src.sim.maplite.vehicle import Vehicle, VehicleParams
 from src.sim.maplite.world import TrueRoads, WorldParams
@@ -47,6 +50,13 @@ class SimParams:
     reference_wander_std: float = 0.3    # ours: human lateral wander (m)
     reference_wander_length: float = 40.0  # ours: its along-road correlation length (m)
     dropouts: tuple = ()             # ((t0, t1), ...) odometry outage windows (s)
+    perception_latency: float = 0.0  # emulated compute time (latency.py): s per scan for registration +
+                                     # variational planner (ours: 20 ms in evaluate.py benchmark=maplite)
+    fast_update_latency: float = 0.0   # s when only fast_update ran (3.3.4: 1.5 ms on the car)
+    full_replan_latency: float = 0.0   # s when A* ran (3.3.4: 100 ms on the car)
+
+    def latency(self) -> ComputeLatency:
+        return ComputeLatency(self.perception_latency, self.fast_update_latency, self.full_replan_latency)
 
 
 class Scenario:
@@ -197,6 +207,7 @@ def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | Non
     stack = ref = None
     if driver == "maplite":
         stack = MapLiteStack(scenario.map, init, params, distance_map=scenario.dmap, graph=scenario.graph, seed=seed)
+        pipeline = DelayedPipeline(stack, sim.latency())
         odom0 = stack.odom_pose
     elif driver == "reference":
         ref = ReferenceDriver(scenario, params, sim, rng)
@@ -277,8 +288,8 @@ def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | Non
             if t >= next_scan:
                 next_scan += sim.scan_period
                 pts, labels, _ = lidar.scan(veh.pose)
-                stack.on_scan(t, pts, labels)
-            steer_rate, acc = stack.control(t, v_meas, veh.delta, sim.dt)
+                pipeline.on_scan(t, pts, labels)
+            steer_rate, acc = pipeline.control(t, v_meas, veh.delta, sim.dt)
             state = stack.mission.state
             remaining = stack.mission.remaining(stack.replanner.route)
         else:
@@ -332,7 +343,8 @@ def drive(scenario: Scenario, start_pose, goals: list, params: StackParams | Non
                 break
     if stack is not None:
         log.faults = list(stack.faults)
-        log.counts = dict(stack.counts, **{"ekf_" + k: v for k, v in stack.ekf.stats.items()})
+        log.counts = dict(stack.counts, scans_skipped=pipeline.scans_skipped,
+                          **{"ekf_" + k: v for k, v in stack.ekf.stats.items()})
     return log
 
 

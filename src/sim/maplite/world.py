@@ -21,7 +21,7 @@ from src.maps.sd_map import SDMap, resample_polyline
 
 @dataclass
 class WorldParams:
-    max_displacement: float = 10.0        # 3.4: OSM errors "up to about 10 m" (issue); max |D| over the map
+    max_displacement: float = 10.0        # 3.4: OSM errors "up to about 10 m"; max |D| over the map
     long_wavelength: tuple = (400.0, 1200.0)   # ours: large-scale error wavelengths (m)
     short_wavelength: tuple = (60.0, 150.0)    # ours: shape-error wavelengths (m)
     short_amplitude: float = 0.6          # ours: rms of the shape errors (m)
