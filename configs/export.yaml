@@ -14,5 +14,5 @@ ckpt_path: ???
 # default: next to the checkpoint, same name with .onnx
 output_path: null
 opset: 17
-# max |onnxruntime - torch| accepted on random inputs (SPEC section 5: 1e-4)
+# max |onnxruntime - torch| accepted on random inputs (ARCHITECTURE.md "Data flow": models reach the car as ONNX)
 atol: 1.0e-4

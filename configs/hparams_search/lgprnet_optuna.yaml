@@ -1,5 +1,5 @@
 # @package _global_
-# Optuna sweep of LGPRNet (SPEC section 5): python train.py -m hparams_search=lgprnet_optuna
+# Optuna sweep of LGPRNet (thesis 5.6.3): python train.py -m hparams_search=lgprnet_optuna
 # Needs hydra-optuna-sweeper. Each trial returns `monitor` (val/loss) from src/tasks/train.py.
 defaults:
   - override /hydra/sweeper: optuna

@@ -1,5 +1,6 @@
-# MapLite stack tunables (src.runtime.maplite.stack.StackParams). Thesis values name their section;
-# "ours" marks values the thesis does not give.
+# MapLite stack tunables (src.runtime.maplite.stack.StackParams, whose defaults are these values;
+# tests/test_config_defaults.py checks it). Thesis values name their section; "ours" marks values the
+# thesis does not give. The emulated compute latency is the simulator's (configs/maplite/world.yaml sim).
 wheelbase: 2.7               # ours: Toyota Prius wheelbase (the thesis's car, 3.4)
 lookahead: 8.0               # 3.4.1: pure pursuit lookahead d = 8 m (at speed)
 min_lookahead: 4.0           # ours: lookahead at low speed (junction turns) ...
@@ -20,9 +21,6 @@ diverged_slow_after: 5       # ours: failed registrations in a row before slowin
 road_end_distance: 8.0       # ours: goal point nearer than this (= lookahead) and ...
 road_end_gap: 5.0            # ours: ... farther than this from r_n: the perceived road ends, stop ...
 road_end_margin: 3.0         # ours: ... this far before the goal point
-perception_latency: 0.0      # ours: 0 = paths apply at once; evaluate.py benchmark=maplite sets measured/thesis latencies
-fast_update_latency: 0.0     # 3.3.4: 1.5 ms on the car (set by the benchmark)
-full_replan_latency: 0.0     # 3.3.4: 100 ms on the car (set by the benchmark)
 steer_pid: [8.0, 0.0, 0.1]   # 3.4.1: steering PID (kp, ki, kd) -> steering rate (ours: gains)
 speed_pid: [1.5, 0.3, 0.0]   # 3.4.1: speed PID (kp, ki, kd) -> acceleration (ours: gains)
 max_steer_rate: 0.8          # ours (rad/s)
@@ -69,7 +67,7 @@ var:                         # 3.3.5 variational planner
   goal_range: 22.0           # ours
   cell: 0.5                  # ours
   w_g: [1.0, 0.5]            # 3.3.5 W_g (ours: values)
-  w_q: [8.0, 0.2, 0.5]       # 3.3.5 W_q for J_d, J_l, J_kappa (ours: values; J_d heavy: a junction corner is not cut, issue 6)
+  w_q: [8.0, 0.2, 0.5]       # 3.3.5 W_q for J_d, J_l, J_kappa (ours: values; J_d heavy: a junction corner is not cut)
   r_c: 2.0                   # ours: clearance that costs nothing in J_d
   n_ctrl: 6                  # ours: B-spline control points
   k: 24                      # 3.3.5 k spline samples (ours: value)

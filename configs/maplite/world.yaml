@@ -1,9 +1,9 @@
 # The MapLite closed-loop world (src.sim.maplite.world.WorldParams, sensors.SensorParams,
 # vehicle.VehicleParams, closed_loop.SimParams).
-map: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/sd_maps/test.osm.pbf   # real OSM extract (SE Finland, 45 km of roads)
+map: ${paths.real_data_dir}/sd_maps/test.osm.pbf   # real OSM extract (SE Finland, 45 km of roads)
 exclude_highways: [motorway, motorway_link, trunk, trunk_link]   # ours: rural-like single carriageways only
 world:
-  max_displacement: 10.0     # issue 6 / 3.4: OSM errors up to about 10 m
+  max_displacement: 10.0     # 3.4: OSM errors up to about 10 m
   long_wavelength: [400.0, 1200.0]   # ours
   short_wavelength: [60.0, 150.0]    # ours
   short_amplitude: 0.6       # ours: rms shape error (m)
@@ -42,3 +42,6 @@ sim:
   intervention_cooldown: 3.0 # ours
   reference_wander_std: 0.3  # ours: human-like lateral wander of the reference driver
   reference_wander_length: 40.0   # ours
+  perception_latency: 0.0    # emulated compute time (src/sim/maplite/latency.py), 0 = paths apply at once;
+  fast_update_latency: 0.0   # evaluate.py benchmark=maplite sets 20 ms (ours, measured), 1.5 ms and
+  full_replan_latency: 0.0   # 100 ms (3.3.4: fast_update / A* on the car)

@@ -24,12 +24,12 @@ model:
     seeds: [0, 1, 2, 3]          # ours: SD perturbations per train map (more residual samples)
     iou_resolution_m: 0.5        # ours: raster cell of the fit IoU
     port_fit: geometric          # ours: ports at the GT road ends; "region": ports refined for the rendered
-                                 # region (hdmap_fit doc; fit IoU up, val prior IoU 0.578 -> 0.570, so off)
+                                 # region (hdmap/fit.py doc; fit IoU up, val prior IoU 0.578 -> 0.570, so off)
     corner_round: fit            # ours, beyond the thesis (which joins ports by straight lines, 4.4.3): the
-                                 # model's intersection-corner shape (hdmap_render: 0 = chords, 1 = circular
+                                 # model's intersection-corner shape (hdmap/render.py: 0 = chords, 1 = circular
                                  # arcs); "fit" = the value of corner_grid with the best training fit IoU
     corner_grid: null            # null: src.runtime.maplite2.hdmap.fit.CORNER_GRID
     corner_params: true          # ours, beyond the thesis: also fit each train corner's k and regress the
-                                 # per-corner type "corner" (hdmap_prior), so Theta holds one k per corner and
+                                 # per-corner type "corner" (hdmap/prior.py), so Theta holds one k per corner and
                                  # the estimator moves it; false = the global k above only (the file then
                                  # builds global-k models, as before the type existed)

@@ -1,4 +1,4 @@
-# Lightning Trainer (SPEC section 5): CPU-sized defaults, GPU when present.
+# Lightning Trainer: CPU-sized defaults, GPU when present.
 _target_: lightning.pytorch.trainer.Trainer
 default_root_dir: ${paths.output_dir}
 accelerator: auto

@@ -1,4 +1,4 @@
-# The synthetic BEV world (SPEC 4; thesis 4.3.2, 4.4.1): BEV frames {I, Z, R, G, B, SDT} with
+# The synthetic BEV world (thesis 4.3.2, 4.4.1): BEV frames {I, Z, R, G, B, SDT} with
 # {background, road, intersection, lane_line} labels, rendered from the real HD maps in data/real/
 # through the runtime BEV projection. Format: src/data/bev/frames.py.
 # `python simulate.py world=bev [size=full] [seed=1] [world.overwrite=true] [world.workers=2]`
@@ -12,15 +12,15 @@ overwrite: false           # true: regenerate even if root holds a dataset made 
 workers: 1                 # processes, one map each
 progress: true
 maps:                      # map name (folder in root) -> HD map file (Lanelet2 .osm / CommonRoad .xml)
-  lanelet2_karlsruhe_mapping_example: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/hd_maps/lanelet2_karlsruhe_mapping_example.osm
-  DEU_A9-3_1_T-1: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/hd_maps/DEU_A9-3_1_T-1.xml
-  FRA_Anglet-1_1_T-1: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/hd_maps/FRA_Anglet-1_1_T-1.xml
-  DEU_Starnberg-1_1_T-1: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/hd_maps/DEU_Starnberg-1_1_T-1.xml
+  lanelet2_karlsruhe_mapping_example: ${paths.real_data_dir}/hd_maps/lanelet2_karlsruhe_mapping_example.osm
+  DEU_A9-3_1_T-1: ${paths.real_data_dir}/hd_maps/DEU_A9-3_1_T-1.xml
+  FRA_Anglet-1_1_T-1: ${paths.real_data_dir}/hd_maps/FRA_Anglet-1_1_T-1.xml
+  DEU_Starnberg-1_1_T-1: ${paths.real_data_dir}/hd_maps/DEU_Starnberg-1_1_T-1.xml
 split:                     # whole maps per split, so val / heldout places are never seen in training
   train: [lanelet2_karlsruhe_mapping_example, DEU_A9-3_1_T-1]
   val: [FRA_Anglet-1_1_T-1]
   heldout: [DEU_Starnberg-1_1_T-1]
-sizes:
+sizes:                     # the only source of the presets (src.sim.bev.world.generate)
   default:
     drives: {train: 7, val: 5, heldout: 5}      # ours: drives per map (each ~10-20 frames); 5 + 5 val/heldout
                                                 # traversals = the thesis's 10 validation sequences (4.4.1)
@@ -39,7 +39,7 @@ frame:                     # src.sim.bev.world.FrameParams
   region_margin_m: 45.0          # ours
   assume_markings: true          # ours: CommonRoad maps from OSM carry no line markings; paint + label the usual ones
 drive:                     # src.sim.bev.drive.DriveParams
-  speed_mps: [5.0, 15.0]         # issue 5
+  speed_mps: [5.0, 15.0]         # ours: urban speeds
   before_s: 10.0                 # thesis 4.4.1: sequences start 10 s before the intersection
   after_s: 5.0                   # thesis 4.4.1: and end 5 s after its exit
   free_drive_s: [12.0, 20.0]     # ours: maps without intersections
@@ -47,16 +47,16 @@ drive:                     # src.sim.bev.drive.DriveParams
 lidar:                     # src.sim.bev.lidar.LidarParams (thesis 4.4.1: four lidars)
   beams: 32                      # ours: VLP-32-class
   columns: 600                   # ours: 0.6 deg azimuth steps
-  max_range_m: 70.0              # issue 5: 60-80 m
+  max_range_m: 70.0              # ours: a VLP-32-class range (60-80 m)
   range_noise_m: 0.02            # ours
   dropout: 0.02                  # ours
 cameras:                   # src.sim.bev.cameras.CameraParams (thesis 4.4.1: six cameras, 360 degrees)
-  width: 160                     # issue 5: small images (thesis 1936 x 1216)
+  width: 160                     # ours: small images (thesis 1936 x 1216)
   height: 120
   hfov_deg: 80.0                 # ours
 scene:                     # src.sim.bev.scene.SceneParams
   cell_m: 0.1                    # ours: ground raster
-  curb_height_m: [0.12, 0.15]    # issue 5
+  curb_height_m: [0.12, 0.15]    # ours
   parked_cars_per_100m: 4.0      # ours
   trees_per_ha: 25.0             # ours
   buildings_per_ha: 6.0          # ours

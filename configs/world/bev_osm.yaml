@@ -23,8 +23,8 @@ osm_maps:                  # src.sim.bev.osm_hd_maps.synthesise
   prior: ${paths.data_dir}/maplite_prior.json   # fitted on the train maps only (`python train.py model=maplite_prior`)
   overwrite: false
   sources:                 # name -> OSM extract; windows of params.crop_m around its densest junction clusters
-    osm_test: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/sd_maps/test.osm.pbf
-    oakland: ${oc.env:MAPLITE_REAL_DATA,${paths.root_dir}/../shared/data/real}/sd_maps/West-Oakland.osm.bz2
+    osm_test: ${paths.real_data_dir}/sd_maps/test.osm.pbf
+    oakland: ${paths.real_data_dir}/sd_maps/West-Oakland.osm.bz2
   params:                  # src.sim.bev.osm_hd_maps.SynthParams (all ours)
     crop_m: 300.0
     crops_per_source: 6

@@ -1,8 +1,8 @@
-# The synthetic LGPR world: the embedded default GROUNDED dataset (SPEC 4; thesis 5.4, 5.6, 6.3-6.5).
+# The synthetic LGPR world: the embedded default GROUNDED dataset (thesis 5.4, 5.6, 6.3-6.5).
 # `python simulate.py world=lgpr [size=full] [seed=1] [world.overwrite=true]`
 # Every value below is also the default of the dataclass named in its group's comment; "ours"
-# marks values the thesis does not give (chosen so the world shows the measured properties of
-# SPEC 4, see tests/sim/test_lgpr_world.py).
+# marks values the thesis does not give (chosen so the world shows the measured properties that
+# tests/sim/test_lgpr_world.py checks).
 _target_: src.sim.lgpr.dataset.generate_dataset
 _convert_: all
 root: ${paths.data_dir}/grounded_synth
@@ -132,7 +132,7 @@ sensors:                   # src.sim.lgpr.vehicle.SensorParams (thesis 5.4.2, 5.
   odom_heading_blend_s: 30.0       # ours: odom.csv complementary filter time constant
 
 routes:                    # src.sim.lgpr.routes.RouteParams (real road shapes: KITTI odometry 00, Karlsruhe)
-  kitti_path: ""                   # empty: ../shared/data/real/trajectories/KITTI_00_gt.txt or $MAPLITE_REAL_DATA
+  kitti_path: ""                   # empty: the real data folder's trajectories/KITTI_00_gt.txt (as paths.real_data_dir: $MAPLITE_REAL_DATA, else ../shared/data/real)
   origin_lon: 8.398                # ours: plausible Karlsruhe geo-reference of the KITTI start (not published)
   origin_lat: 49.012               # ours
   altitude_m: 115.0                # ours: Karlsruhe elevation; terrain modelled flat

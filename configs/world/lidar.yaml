@@ -1,14 +1,15 @@
-# The synthetic lidar world (SPEC 4; thesis 3.3.2, 3.4.2): HDL-64-like scans of rural and
+# The synthetic lidar world (thesis 3.3.2, 3.4.2): HDL-64-like scans of rural and
 # suburban roads as organised PCD + SemanticKITTI .label files + split.csv.
 # `python simulate.py world=lidar [world.overwrite=true] [world.n_test=100]`
 # Values are the defaults of src.sim.lidar.scene.SceneParams / src.sim.lidar.sensor.SensorParams
+# (tests/test_config_defaults.py checks it) and of src.sim.lidar.dataset.generate_dataset's arguments
 # ("ours": the thesis gives no value).
 _target_: src.sim.lidar.dataset.generate_dataset
 _convert_: all
 root: ${paths.data_dir}/lidar_synth
 n_train: 40        # ours: CPU-sized
 n_val: 10
-n_test: 50         # issue 4: at least 50 synthetic test scans (the thesis used 500 real ones, 3.4.2)
+n_test: 50         # ours: at least 50 synthetic test scans (the thesis used 500 real ones, 3.4.2)
 seed: ${seed}
 workers: 2
 overwrite: false

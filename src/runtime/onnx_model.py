@@ -1,4 +1,4 @@
-"""Load an exported ONNX model on the car and check its metadata (SPEC sections 5, 8).
+"""Load an exported ONNX model on the car and check its metadata (ARCHITECTURE.md "Data flow").
 
 No torch: onnxruntime only. ``OnnxModel`` refuses a file whose metadata (input shape, window
 size, class names, ...) does not match what the caller's config expects, naming the field.

@@ -54,7 +54,7 @@ def from_mapping(cls: type[T], values: Mapping[str, Any] | T | None, where: str)
     names = [f.name for f in dataclasses.fields(cls) if f.init]
     unknown = sorted(set(values) - set(names))
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; expected some of {sorted(names)}")
+        raise ConfigError(f"{where}: unknown keys {unknown}; expected some of {sorted(names)}")
     types = _field_types(cls)
     kwargs = {}
     for key, value in values.items():

@@ -1,4 +1,4 @@
-"""Reading the project's small JSON files with errors that name the file and field (SPEC section 8).
+"""Reading the project's small JSON files with errors that name the file and field (ARCHITECTURE.md "Errors and safety").
 
 The MapLite prior (src/runtime/maplite2/hdmap/prior.py) and saved HD map posteriors
 (src/runtime/maplite2/hdmap/persist.py) are JSON objects that start with a ``format`` name and a

@@ -7,8 +7,7 @@ frame (REP-103: y left) and L the wheelbase,
     delta = atan(2 x L / d^2)                                              (5.5.1)
 
 (the arc through the rear axle and the lookahead point has curvature 2 x / d^2). Paths are in the
-vehicle frame or given together with the vehicle pose. An empty or degenerate path returns None
-(the caller stops: nothing to follow).
+vehicle frame. An empty or degenerate path returns None (the caller stops: nothing to follow).
 
 Speed-scheduled lookahead (ours): d(v) = clip(t_d v, d_min, d) with d = 8 m of 3.4.1 the value at
 speed. A fixed 8 m lookahead cuts a sharp junction corner by about d (1 - cos(phi / 2)) where the
@@ -20,8 +19,6 @@ With t_d = 0 the lookahead is the fixed d.
 from __future__ import annotations
 
 import numpy as np
-
-from src.geometry.se2 import to_frame
 
 
 def lookahead_point(path: np.ndarray, d: float) -> np.ndarray | None:
@@ -78,6 +75,3 @@ class PurePursuit:
         if target[0] < 0:
             return float(np.sign(target[1]) * self.max_steer) if abs(target[1]) > 1e-6 else 0.0
         return float(np.clip(steering_angle(target[1], self.L, d), -self.max_steer, self.max_steer))
-
-    def command_world(self, path: np.ndarray, pose) -> float | None:
-        return self.command(to_frame(pose, path)) if path is not None and len(path) >= 2 else None

@@ -18,15 +18,14 @@ stopped within ``goal_radius`` of the goal ends the mission (no replan around th
 at an intersection node is stopped at ``junction_stop`` before the node, or before the first node
 of its junction when OSM splits one junction into several close nodes (out of the junction, so the
 next route's first turn has room).
-Latency (3.3.4, the 'no smart replanning' ablation of 3.4.4): perception and planning run as one
-serial pipeline. A scan's path reaches the controller ``perception_latency`` plus the route
-planner's cost later: ``full_replan_latency`` when A* ran (100 ms on the car), else
-``fast_update_latency`` (1.5 ms). A scan that arrives while the pipeline is busy waits; a newer
-one replaces it (a queue of one, as a ROS subscriber keeps the latest), so a planner slower than
-the scan rate both delays every path and skips scans. All zero: paths apply at once.
+
+Compute latency is not modelled here: on the car a scan's path reaches the controller when
+planning returns. The simulator delays it by an emulated compute time (src/sim/maplite/latency.py,
+the 'no smart replanning' ablation of 3.4.4) through ``take_scan`` / ``plan_scan``, the two halves
+of ``on_scan``.
 
 A registration that re-anchors along the road ('reanchored': a jump of up to 20 m when a junction
-comes into view, see topometric_registration) counts as registered; the route progress follows it.
+comes into view, see src.runtime.maplite.localization.registration) counts as registered; the route progress follows it.
 Faults degrade, never raise: no route -> stop; registration diverged or scan without road ->
 coast on odometry (counted) and slow to ``degraded_speed``; wheel-speed dropout longer than
 ``odom_timeout`` -> the EKF coasts and the car slows down; the vehicle's own cell off the segmented
@@ -37,7 +36,7 @@ any exception inside a step -> stop command, recorded in ``faults``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,9 +51,11 @@ from src.runtime.maplite.localization.registration import (
 from src.runtime.maplite.planning.mission import ARRIVED, STOPPED, WAIT_GOAL, MissionFSM
 from src.runtime.control.pid import PID
 from src.runtime.control.pure_pursuit import PurePursuit
-from src.runtime.maplite.planning.route_planner import FastReplanner, RoadGraph
+from src.runtime.maplite.planning.replanner import FastReplanner
+from src.runtime.maplite.planning.road_graph import RoadGraph
 from src.runtime.control.speed_control import DynamicSpeedController, SpeedLimits, speed_law
 from src.runtime.maplite.planning.variational_planner import VariationalParams, VariationalPlanner
+from src.utils.config import from_mapping
 
 ROUTE_BEHIND_M = 10.0   # ours: route handed to the local planners, behind the car ...
 ROUTE_AHEAD_M = 100.0   # ... and ahead of it (> speed-control horizon 40 m + goal range 22 m)
@@ -62,6 +63,8 @@ ROUTE_AHEAD_M = 100.0   # ... and ahead of it (> speed-control horizon 40 m + go
 
 @dataclass
 class StackParams:
+    """The stack's tunables; configs/maplite/stack.yaml holds the same values and documents each."""
+
     wheelbase: float = 2.7             # Prius wheelbase (ours)
     lookahead: float = 8.0             # 3.4.1 pure pursuit d = 8 m (at speed)
     min_lookahead: float = 4.0         # ours: lookahead at low speed (turns at junctions) ...
@@ -70,7 +73,7 @@ class StackParams:
     alpha: float = 0.1                 # 5.5.2 alpha
     recalculate_threshold: float = 8.0 # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
     goal_tolerance: float = 30.0       # ours: goal farther than this from the graph is rejected
-    max_turn_deg: float = 135.0        # ours: no junction turn sharper than this on a route (route_planner)
+    max_turn_deg: float = 135.0        # ours: no junction turn sharper than this on a route (road_graph)
     degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
     turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
     junction_stop: float = 8.0         # ours: a goal at an intersection node: stop this far before it (= lookahead)
@@ -88,37 +91,17 @@ class StackParams:
     registration: bool = True          # 3.4.4 ablation 1 off
     variational: bool = True           # 3.4.4 ablation 2 off
     smart_replanning: bool = True      # 3.4.4 ablation 4 off
-    variational_every: int = 1         # ours: run the variational planner on every n-th scan
-    perception_latency: float = 0.0    # s per scan for registration + variational planner (ours: 0 = instant)
-    fast_update_latency: float = 0.0   # s when only fast_update ran (3.3.4: 1.5 ms; 0 = instant)
-    full_replan_latency: float = 0.0   # s when A* ran (3.3.4: 100 ms; 0 = instant)
-    wheel_speed_var: float = 0.05 ** 2 # ours: EKF measurement variances
-    yaw_rate_var: float = 0.01 ** 2    # ours
+    variational_every: int = 2         # ours: run the variational planner on every n-th scan (5 Hz)
+    wheel_speed_var: float = 0.0025    # ours: EKF measurement variances, (0.05 m/s)^2 ...
+    yaw_rate_var: float = 0.0001       # ours: ... and (0.01 rad/s)^2
     speed: SpeedLimits = field(default_factory=SpeedLimits)
     reg: RegistrationParams = field(default_factory=RegistrationParams)
     var: VariationalParams = field(default_factory=VariationalParams)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> StackParams:
-        d = dict(d or {})
-        sub = {"speed": SpeedLimits, "reg": RegistrationParams, "var": VariationalParams}
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"maplite stack config: unknown keys {sorted(unknown)}; expected some of {sorted(names)}")
-        kw = {}
-        for k, v in d.items():
-            if k in sub:
-                sub_names = {f.name for f in fields(sub[k])}
-                bad = set(v) - sub_names
-                if bad:
-                    raise ValueError(f"maplite stack config: {k}: unknown keys {sorted(bad)}; expected some of {sorted(sub_names)}")
-                v = {kk: tuple(tuple(x) if isinstance(x, list) else x for x in vv) if isinstance(vv, list) else vv
-                     for kk, vv in v.items()}
-                kw[k] = sub[k](**v)
-            else:
-                kw[k] = tuple(v) if isinstance(v, list) else v
-        return cls(**kw)
+        """From a mapping with the keys of configs/maplite/stack.yaml (unknown keys: ConfigError)."""
+        return from_mapping(cls, d, "configs/maplite/stack.yaml")
 
 
 class MapLiteStack:
@@ -152,16 +135,12 @@ class MapLiteStack:
         self.failed_registrations = 0
         self.off_road = False
         self._planned = False
-        self._pending: list = []       # (time the path reaches the controller, path)
-        self._waiting = None           # newest scan waiting for the busy pipeline
-        self._busy_until = -np.inf
         self.delta_cmd = 0.0
         self.v_cmd = 0.0
         self.status: dict = {}
         self.faults: list[str] = []
         self.counts = {"scans": 0, "registration_ok": 0, "registration_coast": 0, "variational_none": 0,
-                       "no_route": 0, "dropout_ticks": 0, "scans_skipped": 0,
-                       "road_end": 0}
+                       "no_route": 0, "dropout_ticks": 0, "road_end": 0}
 
     # ---- mission -------------------------------------------------------------------------
     def set_goal(self, goal_map) -> bool:
@@ -191,56 +170,30 @@ class MapLiteStack:
         """Vehicle pose in the SD map frame now: the last registered pose moved by odometry since."""
         return compose(self.registration.pose, between(self.last_scan_odom, self.ekf.pose))
 
-    def map_to_odom(self) -> np.ndarray:
-        return compose(self.ekf.pose, inverse(self.map_pose()))
-
     # ---- perception + planning (one labelled scan) ----------------------------------------
     def on_scan(self, t: float, points, labels) -> None:
+        """A labelled scan: registration, route and local planning at once (``take_scan`` then ``plan_scan``)."""
         try:
-            self._on_scan(t, np.asarray(points, dtype=float).reshape(-1, 2), np.asarray(labels, dtype=bool).reshape(-1))
+            self.plan_scan(*self.take_scan(t, points, labels))
         except Exception as exc:  # noqa: BLE001 - never out of the control loop: stop and record
-            self.faults.append(f"t={t:.2f} scan: {type(exc).__name__}: {exc}")
-            self.path_odom = None
+            self.scan_fault(t, exc)
 
-    @property
-    def _latency_modelled(self) -> bool:
-        p = self.p
-        return p.perception_latency > 0 or p.fast_update_latency > 0 or p.full_replan_latency > 0
-
-    def _on_scan(self, t, points, labels) -> None:
+    def take_scan(self, t: float, points, labels) -> tuple:
+        """Receive a scan: counted, the odometry advanced to its time. Returns the job
+        (t, odometry pose at t, points (N, 2), labels (N,)) that ``plan_scan`` processes."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        labels = np.asarray(labels, dtype=bool).reshape(-1)
         self.counts["scans"] += 1
         self.ekf.predict_to(t)
-        job = (t, self.ekf.pose, points, labels)      # the scan with the odometry pose at its time
-        if not self._latency_modelled:
-            self._plan_scan(*job)
-            return
-        self._deliver(t)
-        if t >= self._busy_until:
-            self._run_pipeline(job, t)
-        else:
-            self.counts["scans_skipped"] += self._waiting is not None
-            self._waiting = job
+        return t, self.ekf.pose, points, labels
 
-    def _run_pipeline(self, job, t_start: float) -> None:
-        """Process one scan now; its path reaches the controller when the compute time is over."""
-        before, astar = self.path_odom, self.replanner.stats["astar"]
-        self._plan_scan(*job)
-        full = self.replanner.stats["astar"] > astar
-        compute = self.p.perception_latency + (self.p.full_replan_latency if full else self.p.fast_update_latency)
-        self._busy_until = t_start + compute
-        self._pending.append((self._busy_until, self.path_odom))
-        self.path_odom = before
+    def scan_fault(self, t: float, exc: Exception) -> None:
+        """An exception while handling the scan at ``t``: recorded, no path (the controller stops)."""
+        self.faults.append(f"t={t:.2f} scan: {type(exc).__name__}: {exc}")
+        self.path_odom = None
 
-    def _deliver(self, t: float) -> None:
-        while True:
-            while self._pending and self._pending[0][0] <= t:
-                self.path_odom = self._pending.pop(0)[1]
-            if self._waiting is None or self._busy_until > t:
-                return
-            job, self._waiting = self._waiting, None
-            self._run_pipeline(job, max(self._busy_until, job[0]))
-
-    def _plan_scan(self, t, odom, points, labels) -> None:
+    def plan_scan(self, t, odom, points, labels) -> None:
+        """Plan on a received scan (a ``take_scan`` job); sets ``path_odom``, the path the controller follows."""
         delta = between(self.last_scan_odom, odom)
         if self.p.registration:
             res = self.registration.update(delta, points, labels)
@@ -363,13 +316,16 @@ class MapLiteStack:
         try:
             return self._control(t, v_meas, steer_meas, dt)
         except Exception as exc:  # noqa: BLE001 - never out of the control loop
-            self.faults.append(f"t={t:.2f} control: {type(exc).__name__}: {exc}")
-            return 0.0, -self.p.max_brake
+            return self.control_fault(t, exc)
+
+    def control_fault(self, t: float, exc: Exception) -> tuple[float, float]:
+        """An exception in the control tick at ``t``: recorded; the command is a full brake."""
+        self.faults.append(f"t={t:.2f} control: {type(exc).__name__}: {exc}")
+        return 0.0, -self.p.max_brake
 
     def _control(self, t, v_meas, steer_meas, dt):
         self.ekf.predict_to(t)
         self.t = t
-        self._deliver(t)
         state = self.mission.state
         path = self.path_odom
         if path is None or state in (WAIT_GOAL, ARRIVED, STOPPED) or len(path) < 2:

@@ -1,4 +1,4 @@
-"""The car-side MapLite 2.0 pipeline: sensor frames -> HD map (thesis 4.3, Fig. 4-2; issue 7 item 4).
+"""The car-side MapLite 2.0 pipeline: sensor frames -> HD map (thesis 4.3, Fig. 4-2).
 
 Per lidar scan, ``add_scan`` paints it (camera images, or colours given) and stores it in the BEV
 accumulator (src.runtime.maplite2.bev.projection). Per frame, ``step(pose, t)`` runs the stages of Fig. 4-2:
@@ -38,7 +38,7 @@ from __future__ import annotations
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +61,7 @@ from src.runtime.maplite2.distance_transforms import class_distance_transforms
 from src.runtime.maplite2.bev.grid import BevGridSpec, pose_matrix
 from src.runtime.maplite2.bev.projection import BevAccumulator
 from src.runtime.maplite2.bev.sdt import sd_distance_channel
+from src.utils.config import ConfigError, from_mapping
 
 STAGES = ("projection", "sdt", "segmenter", "dts", "estimator")
 STATUSES = ("updated", "estimate_kept", "no_data", "segmenter_failed", "no_labels", "bad_input", "error")
@@ -71,9 +72,12 @@ N_CLASSES = 4
 
 
 # ---- parameters ---------------------------------------------------------------------------------
+CONFIG = "configs/maplite2/pipeline.yaml"
+
+
 @dataclass
 class PipelineParams:
-    """configs/maplite2/pipeline.yaml documents each field."""
+    """configs/maplite2/pipeline.yaml documents each field (and holds these defaults)."""
 
     grid_m: float = 51.2                    # ours (as the BEV world): 256 x 256 cells at 0.2 m
     resolutions: tuple = (0.2, 0.4, 0.8)    # thesis 4.3.2 "several resolutions"
@@ -82,20 +86,28 @@ class PipelineParams:
     sdt_clip_m: float = 20.0                # the BEV world's SDT clip (src.sim.bev.world.FrameParams)
     estimator: HDMapEstimatorParams = field(default_factory=HDMapEstimatorParams)
 
+    def __post_init__(self):
+        for name in ("grid_m", "accumulate_s", "sdt_clip_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}={v!r}; expected a number > 0")
+            setattr(self, name, float(v))
+        if not (isinstance(self.max_scans, int) and self.max_scans >= 1):
+            raise ValueError(f"max_scans={self.max_scans!r}; expected an integer >= 1")
+        self.resolutions = tuple(float(r) for r in self.resolutions)
+        self.spec()   # BevGridSpec names a bad extent / resolution
+
     def spec(self) -> BevGridSpec:
         return BevGridSpec.square(self.grid_m, self.resolutions)
 
 
 def load_pipeline_params(cfg: dict | PipelineParams | None = None, root: str | Path = ".") -> PipelineParams:
     """PipelineParams from a mapping (configs/maplite2/pipeline.yaml): its fields, ``estimator_config``
-    (a path, relative to ``root``, of configs/estimator/hdmap.yaml) and ``estimator`` overrides."""
+    (a path, relative to ``root``, of configs/estimator/hdmap.yaml) and ``estimator`` overrides.
+    Unknown keys and bad values raise ConfigError (a ValueError) naming the file and the key."""
     if isinstance(cfg, PipelineParams):
         return cfg
     items = dict(cfg or {})
-    known = {f.name for f in fields(PipelineParams)} | {"estimator_config"}
-    unknown = sorted(set(items) - known)
-    if unknown:
-        raise ValueError(f"maplite2 pipeline config: unknown keys {unknown}; expected some of {sorted(known)}")
     est_cfg = {}
     path = items.pop("estimator_config", None)
     if path:
@@ -103,26 +115,12 @@ def load_pipeline_params(cfg: dict | PipelineParams | None = None, root: str | P
 
         p = Path(root) / path
         if not p.is_file():
-            raise ValueError(f"maplite2 pipeline config: estimator_config {p} is not a file; expected the "
-                             "estimator YAML (configs/estimator/hdmap.yaml)")
+            raise ConfigError(f"{CONFIG}: estimator_config {p} is not a file; expected the "
+                              "estimator YAML (configs/estimator/hdmap.yaml)")
         est_cfg = yaml.safe_load(p.read_text()) or {}
     est_cfg.update(dict(items.pop("estimator", None) or {}))
-    out = PipelineParams(estimator=load_estimator_params(est_cfg or None))
-    for name in ("grid_m", "accumulate_s", "sdt_clip_m"):
-        if name in items:
-            v = items[name]
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-                raise ValueError(f"maplite2 pipeline config: {name}={v!r}; expected a number > 0")
-            setattr(out, name, float(v))
-    if "max_scans" in items:
-        v = items["max_scans"]
-        if not (isinstance(v, int) and v >= 1):
-            raise ValueError(f"maplite2 pipeline config: max_scans={v!r}; expected an integer >= 1")
-        out.max_scans = v
-    if "resolutions" in items:
-        out.resolutions = tuple(float(r) for r in items["resolutions"])
-    out.spec()   # BevGridSpec names a bad extent / resolution
-    return out
+    items["estimator"] = load_estimator_params(est_cfg or None)
+    return from_mapping(PipelineParams, items, CONFIG)
 
 
 # ---- results ------------------------------------------------------------------------------------

@@ -3,7 +3,7 @@
 ``RoadSegmenter`` loads an exported ONNX model (the linear SVM or PointNet; the metadata says
 which and with what feature window) and labels a raw scan: x, y, z, intensity and, when the
 driver gives them, the laser ring and non-return flag (both are recovered from the point angles
-otherwise, ``road_range_image``). Features come from ``road_features``, the code used in training.
+otherwise, ``src.data.lidar.range_image``). Features come from ``road_features``, the code used in training.
 It never raises inside the control loop: an empty scan, mismatched arrays or a failing session
 give an empty ``RoadSegmentation`` with ``ok=False`` and the reason; non-finite points (some
 drivers emit NaN for non-returns) are treated as non-returns and reported. Numpy + onnxruntime.

@@ -5,70 +5,44 @@ for outlier rejection, and for the height feature, we use the minimum." The BEV 
 several resolutions", and each output cell takes "the highest resolution available cell".
 
 Written by hand because no well-kept library does multi-resolution BEV aggregation with these
-three statistics at this rate (40 scans x 130k points per frame on one core, issue 5: <= 100 ms).
+three statistics at this rate (40 scans x 130k points per frame on one core; goal, ours: <= 100 ms).
 Every statistic is exact per point (no pre-aggregation); how it is fast:
 
 * Points go through in chunks of ``CHUNK`` points whose buffers stay near L2. ``cv2.transform``
-  writes each piece's (row + 1, col + 1, z) in the current grid (``bev_grid.grid_affine``) straight
+  writes each piece's (row + 1, col + 1, z) in the current grid (``grid.grid_affine``) straight
   into the chunk buffer (no gathered copy of the points; the 3x3 + shift transform is OpenCV's SIMD
-  path, a 2-row one measured 2.5x slower), ``cv2.max/min`` clamp rows and columns outside the extent
-  onto a one-cell border (z left alone), and ``cv2.transform`` of the floored triple gives the flat
-  key row * (W + 2) + col exactly (float32 holds integers to 2**24). The border cells are dropped at
-  the end, so no per-point mask or compaction pass is needed.
+  path), ``cv2.max/min`` clamp rows and columns outside the extent onto a one-cell border (z left
+  alone), and ``cv2.transform`` of the floored triple gives the flat key row * (W + 2) + col exactly
+  (float32 holds integers to 2**24). The border cells are dropped at the end, so no per-point mask
+  or compaction pass is needed.
 * Sums, counts and minima scattered with ``np.add.at`` / ``np.minimum.at`` on int32 keys: numpy
-  >= 1.25 has a fast path for ``ufunc.at`` when index and value dtypes match exactly (measured
-  faster than ``np.bincount``); the intensity is summed straight from each piece's own array.
+  >= 1.25 has a fast path for ``ufunc.at`` when index and value dtypes match exactly; the intensity
+  is summed straight from each piece's own array.
 * The median colour from per-channel histograms over (cell, colour bin), cell-major, with
   ``colour_bins`` equal bins per channel after bin 0 = "no camera saw it" (which also gives the point
   count, so no separate count pass is needed when colour is present). They hold float32 counts,
   exact while the frame has fewer than 2**24 coloured points (float64 otherwise), so the medians
   need no conversion: per block of rows, cumulative counts are built bin by bin with vector adds,
-  the bin of the middle rank is the number of cumulative counts at or below it (counted as uint8,
-  not as a bool sum that casts every element to int64), and the value is interpolated linearly
-  inside that bin (``hist_median``; the same expression as the flat cumsum + ``np.searchsorted`` it
-  replaced, about 2x faster: 48 -> 25 ms a frame with the level choice; the uint8 count and flat
-  gathers then took the three channels from 16 to 12.5 ms).
+  the bin of the middle rank is the number of cumulative counts at or below it (counted as uint8),
+  and the value is interpolated linearly inside that bin (``hist_median``).
   Error bound: the estimate and the lower middle value of the cell (the median for an odd count)
   lie in the same bin, so they differ by less than one bin width, 256 / colour_bins levels (8 for
   the default 32 bins); when the two middle values share a bin the same holds for ``np.median``.
 * ``BevAccumulator`` hands over its stored scans as tile ranges in region order (the ranges of all
   scans that cover the same grid rows one after another), so the histogram lines a range hits are
-  still in cache for the next scan's range (colour scatter measured 1.3x faster than scan order).
-  It stores the points no camera saw apart from the seen ones and hands them over as pieces
-  without colour, so they are only counted (23% of the points read in the benchmark skip the three
-  histogram scatters; more with fewer cameras). With that, the uint8 count in ``hist_median`` and
-  ``np.copyto(where=)`` instead of boolean-mask assignment in ``combine_levels`` (4.0 -> 1.9 ms),
-  ``BevAccumulator.project`` took 0.88-0.90x the CPU time of before in interleaved runs, with
-  bit-identical frames.
+  still in cache for the next scan's range. It stores the points no camera saw apart from the seen
+  ones and hands them over as pieces without colour, so they are only counted.
 * Coarser levels are pooled from the finest (sums of counts and sums, min of minima, and the
   histograms of only those coarse cells that a finer level leaves without colour), never re-binned.
-
-Measured and rejected (experiments/bench_bev_projection.py data, CPU time on the loaded 2-core
-machine): pre-aggregating each scan into world-frame voxels at ``add`` time (suggested for issue 5)
-shrinks the points a frame reads only 1.03x at 2 cm voxels and 1.39x at 5 cm, and the
-(voxel, colour bin) pairs 1.16x at 5 cm: one 130k-point scan spreads over ~11000 m^2, so its points
-rarely share a 0.2 m cell and the approximation cannot pay for its error. One interleaved scatter
-for the three channels (packed keys): 1.5x slower; bin-major histograms: 1.3x slower (33 write
-streams); uint16 counts: 25% faster scatter, but proving no overflow needs a count pass and the
-medians a conversion, no net gain; ``cv2.calcHist``: 10x slower; exact medians by ``np.sort`` of
-(cell, value) keys: slower than the histogram scatter they would replace (int32 keys 15 ms, uint16
-10 ms a channel, against 8 ms scatter + 4 ms median). Second round, same data: the cell key and
-the three histogram keys from one ``cv2.transform`` of (row, col, colour bins) with 6 channels: 2.6x
-slower than the separate passes; run-length reduction of consecutive equal keys (68% of them) with
-``ufunc.reduceat`` before scattering height and intensity: 2.8x slower; two or four interleaved
-copies of the height / intensity grids against store-to-load chains: <= 10%, not worth it; 32-column
-histograms without the unseen column (128-byte rows): no gain; a ones array instead of the scalar 1
-as the scattered value: no gain; in ``hist_median`` a transposed copy then contiguous adds, or
-``np.cumsum`` along either axis: 1.3-6x slower than the strided bin-by-bin adds; ``cv2.boxFilter``
-row prefix sums + ``argmax``: 2x slower; all three channels per block in one set of calls: 1.1x
-slower; tile-internal sub-sorting of the stored points by 0.2 m cell (a global sort by cell would
-make the histogram scatter 1.4x faster): 1%; shorter (3.2 m) or longer (12.8 m) strips: slower.
 
 Level choice (documented per channel group): intensity and height come from the same lidar points,
 so they share one level per cell, the finest whose cell holds any point (``BevFrame.resolution``);
 colour exists only for points a camera saw, so R, G, B take their own level, the finest with any
 coloured point (``BevFrame.colour_resolution``). Colour can therefore be missing, or coarser, where
 intensity exists.
+
+Measurements (what each choice gained, what was tried and rejected): experiments/README.md,
+"BEV aggregation: design measurements".
 """
 
 from __future__ import annotations

@@ -19,13 +19,13 @@ resolutions, each cell taking the finest resolution that has data.
   sum is then taken in another order, seen points first; that can change only its last bit, and the
   benchmark frames are bit-identical to those of the single order.)
   The reachable tile ranges of all scans are found in one batch of small array operations, passed
-  on as views (no copies), in region order (see ``bev_aggregate``). Issue 5 goal: 40 scans in
+  on as views (no copies), in region order (see ``aggregate``). Goal (ours): 40 scans in
   <= 100 ms on one core; ``experiments/bench_bev_projection.py`` measures it.
 * ``project_bev`` is the functional form: clouds each with their transform to the current frame.
 * ``BevFrame`` holds channels (5, H, W) {intensity mean, height min, R, G, B median} with NaN where
   no data, the resolution used per cell and ``valid_fraction``.
 
-The grid, camera and aggregation parts live in ``bev_grid``, ``bev_camera`` and ``bev_aggregate``
+The grid, camera and aggregation parts live in ``grid``, ``camera`` and ``aggregate``
 (which says why it is hand-written and how it reaches the rate). numpy + OpenCV only.
 Bad input: empty or all-NaN clouds give an all-NaN frame with ``valid_fraction == 0``; NaN points
 are dropped; wrong shapes raise ValueError naming the argument.
