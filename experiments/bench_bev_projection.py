@@ -1,4 +1,5 @@
-"""Benchmark of the MapLite 2.0 perception front end on one CPU core (thesis 4.3.2; SPEC 8: medians, ratios).
+"""Benchmark of the MapLite 2.0 perception front end on one CPU core (thesis 4.3.2; medians, ratios:
+ARCHITECTURE.md, Tests and experiments).
 
 Measures, in one process on one thread:
   paint_scan        ``paint_points`` of one 130k-point scan into 6 surround cameras of 1936 x 1216
@@ -45,6 +46,7 @@ from src.runtime.maplite2.bev.projection import (
     pose_matrix,
     project_bev,
 )
+from src.utils.paths import display_path, real_data_dir
 from src.utils.timing import median_time
 
 GOAL_PROJECT_S = 0.100
@@ -107,15 +109,15 @@ def bev_labels(rng, n: int = 512, res: float = 0.1):
 
 
 def real_fixture() -> dict:
-    """Quality numbers on the real SemanticKITTI scan (data/real): the multi-resolution rule's coverage
+    """Quality numbers on the real SemanticKITTI scan (the real data folder): the multi-resolution rule's coverage
     and the edges the naive SDT puts along lidar gaps versus the occlusion-aware one."""
     from scipy import ndimage
 
     from src.runtime.maplite2.distance_transforms import signed_distance_transform
 
-    path = ROOT.parent / "shared" / "data" / "real" / "lidar_semantickitti" / "000000.bin"
+    path = real_data_dir() / "lidar_semantickitti" / "000000.bin"
     if not path.is_file():
-        return {"skipped": f"{path} not present"}
+        return {"skipped": f"{display_path(path)} not present"}
     scan = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
     label = np.fromfile(path.with_suffix(".label"), dtype=np.uint32) & 0xFFFF
     fine = BevGridSpec(resolutions=(0.2,))

@@ -1,4 +1,5 @@
-"""Benchmark of the BEV segmenter per frame on CPU (thesis 4.3.2; SPEC 8: medians, ratios).
+"""Benchmark of the BEV segmenter per frame on CPU (thesis 4.3.2; medians, ratios:
+ARCHITECTURE.md, Tests and experiments).
 
 Measures, in one process on the same BEV frame at the default grid (256 x 256 cells at 0.2 m
 from the BEV world when data/bev_synth_osm exists, else a random frame of the model's grid):
@@ -32,6 +33,7 @@ import numpy as np
 import torch
 
 from src.learning.checkpoints import selected_checkpoint
+from src.utils.paths import display_path
 from src.utils.timing import median_time
 
 
@@ -42,7 +44,7 @@ def _module(ckpt: str | None):
 
     path = Path(ckpt) if ckpt else selected_checkpoint(ROOT / "logs" / "train" / "runs" / "bev_deeplab")
     if path.is_file():
-        return BevSegmentationModule.load_from_checkpoint(str(path), map_location="cpu").eval(), str(path)
+        return BevSegmentationModule.load_from_checkpoint(str(path), map_location="cpu").eval(), display_path(path)
     cfg = OmegaConf.load(ROOT / "configs" / "model" / "bev_deeplab.yaml").model
     module = BevSegmentationModule(net=OmegaConf.to_container(cfg.net), example_shape=(256, 256))
     return module.eval(), "untrained (configs/model/bev_deeplab.yaml)"

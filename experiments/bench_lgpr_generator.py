@@ -1,4 +1,5 @@
-"""Benchmark of the synthetic LGPR world generator (SPEC 4 performance, SPEC 8 benchmark rules).
+"""Benchmark of the synthetic LGPR world generator (thesis 5.4, 6.5; medians and
+ratios: ARCHITECTURE.md, Tests and experiments).
 
 Measures, single process and one BLAS thread (i.e. per core):
 - LGPR frame synthesis (raw .gpr + .gmr, excluding file writing) in frames/s, per weather, median

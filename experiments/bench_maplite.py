@@ -1,4 +1,4 @@
-"""MapLite benchmarks (issue 6, thesis 3.3.3-3.3.5, 5.4.3): medians on one core.
+"""MapLite benchmarks (thesis 3.3.3-3.3.5, 5.4.3): medians on one core.
 
 `python experiments/bench_maplite.py` -> experiments/results/bench_maplite.json
 
@@ -27,7 +27,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
+
+from src.utils.paths import real_data_dir  # noqa: E402
+
+REAL = real_data_dir()
 
 
 def median_time(fn, n=50, warm=3) -> float:
@@ -50,15 +53,12 @@ def main() -> dict:
     from src.runtime.ekf import make_local_ekf
     from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
     from src.runtime.maplite.localization.registration import TopometricRegistration
-    from src.runtime.maplite.planning.route_planner import (
-        FastReplanner,
-        RoadGraph,
-        fast_update,
-        networkx_astar_length,
-    )
+    from src.runtime.maplite.planning.replanner import FastReplanner, fast_update
+    from src.runtime.maplite.planning.road_graph import RoadGraph
     from src.runtime.maplite.planning.variational_planner import VariationalPlanner
     from src.sim.maplite.closed_loop import Scenario, start_pose_towards
     from src.sim.maplite.sensors import Lidar, SensorParams
+    from tests.helpers.networkx_reference import networkx_astar_length
 
     res = {}
     t = time.perf_counter()
@@ -73,7 +73,7 @@ def main() -> dict:
     nodes = list(sd.nodes)
 
     # registration
-    from src.runtime.maplite.planning.route_planner import RouteError
+    from src.runtime.maplite.planning.road_graph import RouteError
     for i in range(5, 300):                     # a start/goal pair with a route between them
         a, goal = sd.nodes[nodes[i]].xy, sd.nodes[nodes[-i]].xy
         try:

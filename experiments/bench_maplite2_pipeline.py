@@ -1,4 +1,4 @@
-"""Benchmark of the car-side MapLite 2.0 pipeline per frame on one CPU core (thesis 4.3, Fig. 4-2; issue 7).
+"""Benchmark of the car-side MapLite 2.0 pipeline per frame on one CPU core (thesis 4.3, Fig. 4-2).
 
 One drive through intersection 1 of the held-out real map DEU_Starnberg-1_1_T-1 (its SD map derived
 with 8 m perturbation, seed 0; the MapLite prior fitted on the two train maps, as
@@ -14,7 +14,7 @@ Per frame, CPU (time.process_time) and wall medians, one thread (OMP_NUM_THREADS
   dts          the class distance transforms (road, intersection, lane line);
   estimator    the belief update (sequential: frame t's posterior is frame t + 1's prior);
   pipeline     the whole step minus the oracle's label rasterisation (= without the segmenter);
-and the issue's goals: estimator <= 100 ms, the whole pipeline against 10 Hz (100 ms). add_scan (once
+and our goals: estimator <= 100 ms, the whole pipeline against 10 Hz (100 ms). add_scan (once
 per scan, not per frame) is reported beside. With ``--segmenter PATH`` (default: the BEV benchmark's
 exported model when present) the ONNX segmenter is timed on the same frames too.
 
@@ -49,7 +49,7 @@ from experiments.bench_hdmap_estimator import (
 from src.maps.hd_raster import LabelRasterizer
 from src.runtime.maplite2.pipeline import MapLite2Pipeline, PipelineParams
 
-GOAL_S = 0.100                 # issue 7: estimator <= 100 ms; the pipeline against 10 Hz
+GOAL_S = 0.100                 # ours: estimator <= 100 ms; the pipeline against 10 Hz
 RATE_HZ, SPEED = 10.0, 8.0
 SEGMENTER = ROOT / "logs" / "train" / "runs" / "hdmap_benchmark" / "bev_deeplab.onnx"
 STAGES = ("projection", "sdt", "dts", "estimator", "pipeline")

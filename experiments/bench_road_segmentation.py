@@ -1,4 +1,5 @@
-"""Benchmark of road segmentation per scan on one CPU core (thesis 3.3.2 / Table 3.1; SPEC 8: medians, ratios).
+"""Benchmark of road segmentation per scan on one CPU core (thesis 3.3.2 / Table 3.1; medians,
+ratios: ARCHITECTURE.md, Tests and experiments).
 
 Measures, in one process and on the same ~130k-point scan (a full 64 x 2048 revolution of the
 synthetic HDL-64 world, non-returns included):
@@ -34,6 +35,7 @@ import numpy as np
 import torch
 
 from src.learning.checkpoints import selected_checkpoint
+from src.utils.paths import display_path
 from src.utils.timing import median_time
 
 THESIS_SVM_S = 0.19
@@ -64,7 +66,7 @@ def _module(name: str):
     ckpt = selected_checkpoint(ROOT / "logs" / "train" / "runs" / f"road_{name}")
     cls = RoadSVMModule if name == "svm" else RoadNetModule
     if ckpt.is_file():
-        return cls.load_from_checkpoint(str(ckpt), map_location="cpu").eval(), str(ckpt)
+        return cls.load_from_checkpoint(str(ckpt), map_location="cpu").eval(), display_path(ckpt)
     if name == "svm":
         return cls(), "fitted on the benchmark scan"
     import yaml

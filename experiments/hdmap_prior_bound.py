@@ -8,7 +8,8 @@ peak of the smooth displacement field of src.maps.hd_to_sd; the BEV world uses 8
 hdmap_prior_vs_sd_error.py; k = 0 is the world's):
 - ``prior``: the MapLite prior, as the benchmark's prior row;
 - ``prior_widths``: the prior with every lateral width (boundary offsets, port half-widths)
-  scaled by s, for each s in ``--scales``: wider roads hedge against the unknown offset;
+  scaled by s, for each s in ``--scales`` (src.evaluation.hdmap_bound.widened): wider roads hedge
+  against the unknown offset;
   ``best_scale`` is the s with the highest mean IoU, ``oracle_scale`` takes the best s of each
   sequence and draw from the ground truth (an optimistic bound for the family);
 - ``truth_moved``: the ground-truth road region moved with the SD map's own displacement field,
@@ -42,20 +43,13 @@ from omegaconf import OmegaConf  # noqa: E402
 from src.sim.bev.sequences import read_sequences  # noqa: E402
 from src.maps.hd_raster import LabelRasterizer  # noqa: E402
 from src.maps.hd_to_sd import derive_sd_map, sd_error_field  # noqa: E402
+from src.evaluation.hdmap_bound import widened  # noqa: E402
 from src.evaluation.metrics.hdmap import SequenceScorer, moved_ground_truth  # noqa: E402
-from src.runtime.maplite2.hdmap.model import LB, PORT_L, PORT_R, RB  # noqa: E402
 from src.runtime.maplite2.hdmap.prior import MapLitePrior  # noqa: E402
 from src.runtime.maplite2.hdmap.render import render  # noqa: E402
+from src.utils.paths import display_path  # noqa: E402
 
 DRAW_SEED_STEP = 1000            # as hdmap_prior_vs_sd_error.py: draw k uses the world seed + 1000 k
-LATERAL_TYPES = (RB, LB, PORT_R, PORT_L)
-
-
-def widened(model, scale: float):
-    """The model with its lateral parameters (boundary offsets, port half-widths) multiplied by ``scale``."""
-    mean = model.mean.copy()
-    mean[np.isin(model.ptype, LATERAL_TYPES)] *= scale
-    return model.copy_values(mean, model.var)
 
 
 def summarise(values: np.ndarray) -> dict:
@@ -147,7 +141,7 @@ def main() -> None:
     scorers = [SequenceScorer.build(labellers[s.map_name], s.path, half, res) for s in seqs]
     out = {"perturb_m": [], "draws": args.draws, "draw_seed_step": DRAW_SEED_STEP, "scales": args.scales,
            "maps": sorted(contexts), "sequences": len(seqs), "swath_half_width_m": half, "eval_resolution_m": res,
-           "prior_file": args.prior, "settings": []}
+           "prior_file": display_path(args.prior), "settings": []}
     for p in args.perturb:
         r = one_setting(p, args.draws, args.scales, contexts, seqs, prior, scorers, labellers)
         out["perturb_m"].append(p)

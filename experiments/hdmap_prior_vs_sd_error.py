@@ -30,6 +30,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,7 +49,9 @@ from src.maps.hd_raster import LabelRasterizer  # noqa: E402
 from src.evaluation.metrics.hdmap import SequenceScorer  # noqa: E402
 from src.runtime.maplite2.bev.grid import BevGridSpec  # noqa: E402
 from src.runtime.maplite2.bev.sdt import sd_distance_channel  # noqa: E402
-from src.evaluation.hdmap import _prior, _segmenter, evaluate_sequence, load_params, raw_osm_rings  # noqa: E402
+from src.evaluation.hdmap import _segmenter, evaluate_sequence, load_params, raw_osm_rings  # noqa: E402
+from src.runtime.maplite2.hdmap.prior import MapLitePrior  # noqa: E402
+from src.tasks.requirements import BEV_SEGMENTER, ensure_checkpoint, ensure_prior  # noqa: E402
 
 ROW_NAMES = {"raw_osm": "Raw OSM", "raw_osm_one_lane": "Raw OSM, one lane width in all",
              "prior": "MapLite Prior", "maplite2": "MapLite 2.0 (segmenter)",
@@ -136,15 +139,16 @@ def main() -> None:
                           **{k: bench[k] for k in ("raw_osm_lane_width_m", "swath_half_width_m", "eval_resolution_m",
                                                    "delta_max_m")}})
     dataset, contexts, seqs = read_sequences(args.data_root, ("val", "heldout"))
-    prior = _prior(b)
+    prior = MapLitePrior.load(ensure_prior(args.prior))       # fitted when missing, as evaluate.py does
     bench_rows = ("raw_osm", "prior") + (("maplite2",) if args.maplite2 else ()) + (("oracle",) if args.oracle else ())
     rows = ("raw_osm", "raw_osm_one_lane") + bench_rows[1:]
     params = load_params(b) if args.oracle or args.maplite2 else None
     segmenter = None
     if args.maplite2:
-        seg_cfg = OmegaConf.create({"benchmark": {"checkpoint": None, "runs_dir": str(ROOT / "logs" / "train" / "runs"),
-                                                  "data_root": args.data_root, "train_overrides": [], "threads": 1}})
-        segmenter, _ = _segmenter(seg_cfg, dataset.resolution_m)
+        runs_dir = ROOT / "logs" / "train" / "runs"             # benchmark=hdmap's runs_dir
+        ckpt = ensure_checkpoint(BEV_SEGMENTER, runs_dir / BEV_SEGMENTER, [f"data.root={args.data_root}"])
+        seg = SimpleNamespace(checkpoint=str(ckpt), runs_dir=str(runs_dir), threads=1)
+        segmenter, _ = _segmenter(seg, dataset.resolution_m)
     labellers = {n: LabelRasterizer(c.hd) for n, c in contexts.items()}
     out = {"perturb_m": [], "draws": args.draws, "draw_seed_step": DRAW_SEED_STEP, "maps": sorted(contexts),
            "sequences": len(seqs), "rows": {}}

@@ -1,4 +1,4 @@
-"""Synthetic LGPR B-scans (clear / rain / snow) beside a real GPR line (thesis 5.4, 5.7; SPEC 4).
+"""Synthetic LGPR B-scans (clear / rain / snow) beside a real GPR line (thesis 5.4, 5.7).
 
 One channel of the synthetic LGPR array along the same stretch of one route in the three
 weathers, read through ``GroundedDataset`` from a dataset generated on disk, and the real GSSI
@@ -37,8 +37,9 @@ from src.data.gpr.bscan import (  # noqa: E402
     resample_along_track,
     spectrum_summary,
 )
+from src.utils.paths import display_path, real_data_dir  # noqa: E402
 
-DEFAULT_DZT = REPO.parent / "shared" / "data" / "real" / "gpr" / "FILE____032.DZT"
+DEFAULT_DZT = real_data_dir() / "gpr" / "FILE____032.DZT"
 WEATHERS = ("clear", "rain", "snow")
 #: Assumed along-track spacing of a DZT line that was not distance-triggered (rhf_spm = 0).
 ASSUMED_DZT_SPACING_M = 0.02
@@ -147,7 +148,7 @@ def load_real(path: Path):
     spacing = line.trace_spacing_m
     assumed = spacing is None
     traces = prepare_bscan(line.traces, skip_samples=line.scan_words.shape[1])
-    meta = {"file": str(path), "antenna": line.header.antenna, "range_ns": line.header.range_ns,
+    meta = {"file": display_path(path), "antenna": line.header.antenna, "range_ns": line.header.range_ns,
             "scans_per_metre": line.header.scans_per_metre, "spacing_assumed": assumed,
             "dielectric": line.header.dielectric, "depth_m": line.header.depth_m, "traces": line.n_traces,
             "samples": line.n_samples, "units": "16-bit digitiser counts centred on 32768"}
@@ -233,7 +234,7 @@ def main(argv=None) -> dict:
     results, meta = {}, {}
     for w, (traces, spacing, m) in synth.items():
         name = f"synthetic {w} (run {m['run_id']})"
-        m = {**m, "dataset_root": str(args.root), "matches_current_sim_defaults": current,
+        m = {**m, "dataset_root": display_path(args.root), "matches_current_sim_defaults": current,
              "nominal_velocity_m_per_ns": float(axis["velocity_m_per_ns"]),
              "wavelet_center_mhz": float(axis["wavelet_center_mhz"])}
         results[name], meta[name] = analyse(traces, spacing, dt_synth), m

@@ -1,4 +1,4 @@
-"""Summary of one default LGPRNet training run (thesis 5.6.3; issue 3's 15-minute CPU budget).
+"""Summary of one default LGPRNet training run (thesis 5.6.3; our 15-minute CPU budget).
 
 Reads a run directory of ``python train.py model=lgprnet`` (its CSV log and Hydra config) and the
 wall clock measured around the command (``/usr/bin/time -v`` log, or ``--wall-s``), and writes the

@@ -21,7 +21,8 @@ def main(overrides):
         cfg = compose(config_name="evaluate", overrides=["benchmark=maplite", *overrides])
     from src.evaluation.maplite import run_benchmark
 
-    bench = OmegaConf.to_container(cfg.benchmark, resolve=True)
+    # the entry function's keys, without Hydra's own (_target_, _convert_: evaluate.py instantiates with them)
+    bench = {k: v for k, v in OmegaConf.to_container(cfg.benchmark, resolve=True).items() if not k.startswith("_")}
     report = run_benchmark(bench)
     print(Path(bench["output"]).with_suffix(".md").read_text())
     return report

@@ -15,12 +15,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_BAG = ROOT.parent / "shared" / "data" / "real" / "sensor_logs" / "robot_localization_test1.bag"
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from src.utils.paths import real_data_dir  # noqa: E402
+
+DEFAULT_BAG = real_data_dir() / "sensor_logs" / "robot_localization_test1.bag"
 
 
 def read_bag(path) -> dict:
@@ -132,7 +138,4 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.path.insert(0, str(ROOT))
     main()

@@ -1,7 +1,9 @@
 """Thesis Table 3.1 (3.4.2) on our data: `python experiments/road_segmentation.py [benchmark.<key>=...]`.
 
 The same as `python evaluate.py benchmark=road_segmentation`: composes configs/evaluate.yaml with
-benchmark=road_segmentation and runs ``src.evaluation.road_segmentation.run_benchmark``.
+benchmark=road_segmentation and runs it with the evaluate task (``src.tasks.evaluate.run``: the
+lidar world and the checkpoints are built when missing, then
+``src.evaluation.road_segmentation.run_benchmark`` scores them).
 Writes experiments/results/road_segmentation.{json,md} and road_segmentation_bev.png.
 """
 
@@ -22,9 +24,9 @@ set_project_root()
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="evaluate")
 def main(cfg: DictConfig):
-    from src.evaluation.road_segmentation import run_benchmark
+    from src.tasks.evaluate import run
 
-    return run_benchmark(cfg)
+    return run(cfg)
 
 
 if __name__ == "__main__":

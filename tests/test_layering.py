@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers.paths import ROOT
+
 SRC = ROOT / "src"
 
 # (package prefix, rank); the longest matching prefix wins

@@ -1,11 +1,13 @@
-"""The car runtime, geometry, maps and metrics import with torch, lightning, hydra and wandb unimportable (SPEC section 2)."""
+"""The car runtime, geometry, maps and metrics import with torch, lightning, hydra and wandb unimportable
+(ARCHITECTURE.md, "The torch boundary")."""
 
 import pkgutil
 import subprocess
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import pytest
+
+from tests.helpers.paths import ROOT
 
 BLOCKER = """
 import importlib.abc, sys
@@ -25,12 +27,14 @@ print(len(mods), "modules")
 """
 
 
+@pytest.mark.slow         # a fresh interpreter that imports every module
 def test_runtime_and_estimators_import_without_torch():
     result = subprocess.run([sys.executable, "-c", BLOCKER], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "modules" in result.stdout
 
 
+@pytest.mark.slow         # a fresh interpreter
 def test_blocker_really_blocks():
     code = BLOCKER.split("import importlib, pkgutil")[0] + "import torch\n"
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)

@@ -1,1 +1,1 @@
-"""Synthetic worlds that write the real on-disk formats (SPEC section 4)."""
+"""Synthetic worlds that write the real on-disk formats (ARCHITECTURE.md "Data flow")."""

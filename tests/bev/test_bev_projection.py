@@ -1,18 +1,13 @@
 """BEV projection (thesis 4.3.2): painting, grid convention, mean/min/median per cell, multi-resolution
 choice, accumulation across poses, a real SemanticKITTI scan, and bad input."""
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from src.runtime.maplite2.bev.aggregate import COLOUR_BINS
 from src.runtime.maplite2.bev.projection import (BevAccumulator, BevGridSpec, CameraModel, cell_centers, paint_points,
                                         pose_matrix, project_bev)
-
-ROOT = Path(__file__).resolve().parents[2]
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
+from tests.helpers.paths import SEMANTICKITTI, need
 
 # camera axes (x right, y down, z forward) in the vehicle frame (x forward, y left, z up)
 R_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -287,9 +282,7 @@ def test_wrong_shapes_raise_naming_the_argument():
 
 
 def test_real_semantickitti_scan_road_height_is_the_ground():
-    path = REAL / "lidar_semantickitti" / "000000.bin"
-    if not path.is_file():
-        pytest.skip(f"{path}: SemanticKITTI fixture not present")
+    path = need(SEMANTICKITTI / "000000.bin")
     scan = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
     label = np.fromfile(path.with_suffix(".label"), dtype=np.uint32) & 0xFFFF
     spec = BevGridSpec()

@@ -5,7 +5,6 @@ held-out benchmark, all on tiny synthetic frames written through the dataset wri
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import lightning as L
 import numpy as np
@@ -21,9 +20,9 @@ from src.learning.bev_segmentation.module import (BevSegmentationModule, confusi
 from src.learning.onnx_export import export_onnx
 from src.runtime.maplite2.segmentation.segmenter import BevSegmenter, normalise, window_starts
 from src.runtime.onnx_model import ModelMetadataError
-from tests.bev.synthetic_bev import normalised_batch, synthetic_frame, write_dataset
+from tests.helpers.paths import ROOT
+from tests.helpers.synthetic_bev import normalised_batch, synthetic_frame, write_dataset
 
-ROOT = Path(__file__).resolve().parents[2]
 TINY_NET = {"backbone": "resnet18", "head_channels": 8, "output_stride": 16, "atrous_rates": [2, 4, 6]}
 
 
@@ -80,14 +79,28 @@ def test_augmentation_keeps_channels_and_labels_aligned(tiny_bev):
     assert rotated > 0
 
 
-def test_missing_dataset_is_reported_or_generated(tmp_path, monkeypatch):
-    with pytest.raises(FileNotFoundError, match="simulate.py world=bev"):
-        BevDataModule(root=str(tmp_path / "none"), generate_if_missing=False).prepare_data()
+def test_missing_dataset_is_reported_and_written_by_the_train_task(tmp_path, monkeypatch):
+    """The datamodule only reads its world and names the command that writes it; the train task's
+    data step runs that command (the simulate task, in process) first, when data.generate_if_missing."""
+    from omegaconf import OmegaConf
+
+    from src.tasks.requirements import training_data
+
+    root = tmp_path / "none"
+    with pytest.raises(FileNotFoundError, match=f"simulate.py world=bev world.root={root} world.seed=5"):
+        BevDataModule(root=str(root), world="bev", world_overrides=["world.seed=5"]).prepare_data()
     calls = []
-    monkeypatch.setattr("src.learning.bev_segmentation.datamodule.subprocess.run", lambda cmd, **kw: calls.append(cmd))
-    BevDataModule(root=str(tmp_path / "none"), world_overrides=["size=default"]).prepare_data()
-    assert calls and calls[0][1:4] == ["simulate.py", "world=bev", f"world.root={tmp_path / 'none'}"]
-    assert calls[0][-1] == "size=default"
+    monkeypatch.setattr("src.tasks.simulate.run", calls.append)
+    data = {"_target_": "src.learning.bev_segmentation.datamodule.BevDataModule", "root": str(root), "world": "bev",
+            "world_overrides": ["world.seed=5"], "generate_if_missing": True}
+    training_data(OmegaConf.create({"data": data}))
+    assert len(calls) == 1 and calls[0].world._target_ == "src.sim.bev.world.generate"
+    assert calls[0].world.root == str(root) and calls[0].world.seed == 5
+    training_data(OmegaConf.create({"data": {**data, "generate_if_missing": False}}))
+    assert len(calls) == 1   # left to the datamodule's error
+    write_dataset(root)
+    training_data(OmegaConf.create({"data": data}))
+    assert len(calls) == 1   # a world in place is read as it is
 
 
 def test_sampler_draws_new_seeds_each_epoch():
@@ -321,7 +334,7 @@ def test_runtime_refuses_mismatched_model_and_bad_frames(exported, tmp_path):
         assert not out.ok and out.reason
 
 
-# ---- entry points ----------------------------------------------------------------------
+# ---- entry points (slow: train.py runs as a subprocess) ---------------------------------
 def _run(*args, timeout=300):
     result = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout,
                             env={**__import__("os").environ, "OMP_NUM_THREADS": "1"})
@@ -342,6 +355,7 @@ def trained(tiny_bev, tmp_path_factory):
     return tmp, tmp / "run" / "checkpoints" / "best.ckpt", result
 
 
+@pytest.mark.slow
 def test_train_py_model_bev_deeplab(trained, tiny_bev):
     tmp, ckpt, result = trained
     assert "val/acc_lane_line" in result.stdout and ckpt.is_file()
@@ -351,6 +365,7 @@ def test_train_py_model_bev_deeplab(trained, tiny_bev):
     assert module.grid_shape.tolist() == [32, 32]
 
 
+@pytest.mark.slow
 def test_export_task_model_bev_deeplab(trained):
     """`export.py model=bev_deeplab ckpt_path=...`: the export task on the composed export config (in process)."""
     from hydra import compose, initialize_config_dir
@@ -367,17 +382,17 @@ def test_export_task_model_bev_deeplab(trained):
     assert seg.model.metadata["backbone"] == "resnet18" and seg.window == (32, 32)
 
 
+@pytest.mark.slow
 def test_benchmark_on_the_heldout_map(trained, tiny_bev, tmp_path):
-    from omegaconf import OmegaConf
-
     from src.evaluation.bev_segmentation import run_benchmark
 
     _, ckpt, _ = trained
-    cfg = OmegaConf.create({"benchmark": {
-        "name": "bev_segmentation", "data_root": str(tiny_bev), "checkpoint": str(ckpt), "runs_dir": str(tmp_path),
-        "train_overrides": [], "threads": 1, "figure_frame": 0, "delta_max_m": 5.0, "limit_frames": None,
-        "output_dir": str(tmp_path / "results")}})
-    report = run_benchmark(cfg)
+    benchmark = {"name": "bev_segmentation", "data_root": str(tiny_bev), "checkpoint": str(ckpt),
+                 "runs_dir": str(tmp_path), "train_overrides": [], "threads": 1, "figure_frame": 0, "delta_max_m": 5.0,
+                 "limit_frames": None, "calibrate": True, "output_dir": str(tmp_path / "results")}
+    with pytest.raises(FileNotFoundError, match="train.py model=bev_deeplab"):   # the benchmark trains nothing
+        run_benchmark(**{**benchmark, "checkpoint": str(tmp_path / "none.ckpt")})
+    report = run_benchmark(**benchmark)
     saved = json.loads((tmp_path / "results" / "bev_segmentation.json").read_text())
     assert saved["heldout_map"] == "h0" and saved["frames"] == 2
     conf = np.array(saved["confusion"])

@@ -9,7 +9,7 @@ import torch
 from src.learning.bev_segmentation.datamodule import BevDataModule, SeededSampler, frame_weights
 from src.data.bev.frames import IGNORE_INDEX
 from src.learning.bev_segmentation.module import BevSegmentationModule, WeightEma, masked_dice_loss
-from tests.bev.synthetic_bev import normalised_batch, write_dataset
+from tests.helpers.synthetic_bev import normalised_batch, write_dataset
 
 TINY_NET = {"backbone": "resnet18", "head_channels": 8, "output_stride": 16, "atrous_rates": [2, 4, 6]}
 

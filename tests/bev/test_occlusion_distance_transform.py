@@ -141,15 +141,10 @@ def test_real_semantickitti_bev_has_fewer_edges_than_the_naive_transform():
     """Road cells of a real scan's BEV (SemanticKITTI labels 40 road / 44 parking), valid where the BEV
     has points: the occlusion-aware SDT keeps the sign of the mask and adds no edge along the gaps
     between lidar rings, which the naive transform (missing = background) is full of."""
-    import os
-    from pathlib import Path
-
     from src.runtime.maplite2.bev.projection import BevGridSpec, project_bev
+    from tests.helpers.paths import SEMANTICKITTI, need
 
-    real = Path(os.environ.get("MAPLITE_REAL_DATA", Path(__file__).resolve().parents[3] / "shared" / "data" / "real"))
-    path = real / "lidar_semantickitti" / "000000.bin"
-    if not path.is_file():
-        pytest.skip(f"{path}: SemanticKITTI fixture not present")
+    path = need(SEMANTICKITTI / "000000.bin")
     scan = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
     label = np.fromfile(path.with_suffix(".label"), dtype=np.uint32) & 0xFFFF
     spec = BevGridSpec(resolutions=(0.2,))                 # single resolution: gaps stay gaps

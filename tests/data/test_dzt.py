@@ -3,10 +3,8 @@ statistics (autocorrelation length, depth spectrum) on arrays with known answers
 
 from __future__ import annotations
 
-import os
 import struct
 from datetime import datetime
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,9 +19,9 @@ from src.data.gpr.bscan import (
     resample_along_track,
     spectrum_summary,
 )
+from tests.helpers.paths import REAL_DATA
 
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", Path(__file__).resolve().parents[3] / "shared" / "data" / "real"))
-DZT = REAL / "gpr" / "FILE____032.DZT"
+DZT = REAL_DATA / "gpr" / "FILE____032.DZT"
 
 needs_dzt = pytest.mark.skipif(not DZT.exists(), reason=f"real GPR fixture not found at {DZT}")
 

@@ -1,4 +1,5 @@
-"""Bad GROUNDED input gets a GroundedFormatError naming file, line/field and expected form (SPEC 8)."""
+"""Bad GROUNDED input gets a GroundedFormatError naming file, line/field and expected form
+(ARCHITECTURE.md, Errors and safety)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from src.data.grounded.csvio import format_frames, parse_frame
 from src.data.grounded.errors import GroundedFormatError
 from src.data.grounded.reader import GroundedDataset
 from src.data.grounded.writer import GroundedWriter
-from tests.data.test_grounded_roundtrip import build_dataset, make_info
+from tests.helpers.grounded import build_dataset, make_info
 
 
 @pytest.fixture(scope="module")

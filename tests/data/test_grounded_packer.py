@@ -1,5 +1,6 @@
 """The GROUNDED packer is resumable and atomic: an interrupted pack never looks complete and a
-rerun resumes from the last verified chunk to the same bytes (SPEC 3 and 8)."""
+rerun resumes from the last verified chunk to the same bytes (thesis 5.6.3; ARCHITECTURE.md,
+Errors and safety)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import pytest
 import src.data.grounded.packer as packer
 from src.data.grounded.errors import GroundedFormatError
 from src.data.grounded.packer import open_packed, pack_run
-from tests.data.test_grounded_roundtrip import build_dataset
+from tests.helpers.grounded import build_dataset
 
 CHUNK = 16
 N_FRAMES = 40  # 3 chunks per kind

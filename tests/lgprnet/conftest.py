@@ -1,40 +1,18 @@
-"""Fixtures of the LGPRNet tests: the default synthetic GROUNDED dataset (packed) and a tiny exported model."""
+"""Fixtures of the LGPRNet tests: the default synthetic GROUNDED dataset's runs and a tiny exported
+model (tests/helpers/lgprnet.py builds it)."""
 
-from pathlib import Path
-
-import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-DATA = ROOT / "data" / "grounded_synth"
-PACKED = ROOT / "data" / "cache" / "grounded_packed" / "grounded_synth"
-TINY = {"width": 0.0625, "aux_hidden": 8, "dropout": 0.0, "aux_dropout": 0.0, "pairing_shifts": (-1, 0, 1),
-        "corr_shifts": (-1.0, -0.5, 0.0, 0.5, 1.0), "corr_stretches": (0.95, 1.0, 1.05), "corr_hidden": 16}
-
-
-def have_packed() -> bool:
-    return (DATA / "runs.csv").exists() and (PACKED / "run_0009" / "manifest.json").exists()
-
-
-needs_data = pytest.mark.skipif(not have_packed(), reason="default synthetic dataset not packed (run `make train` or `python train.py`)")
+from tests.helpers.lgprnet import tiny_module
+from tests.helpers.paths import GROUNDED
 
 
 @pytest.fixture(scope="session")
 def runs():
+    """The default dataset's runs (reads data/: only for tests marked needs_default_data)."""
     from src.data.grounded.reader import parse_runs_csv
 
-    return parse_runs_csv(DATA / "runs.csv")
-
-
-def tiny_module(seed: int = 0, **geometry):
-    import torch
-
-    from src.learning.lgprnet.module import LGPRNetModule
-    from src.runtime.lgpr.windows import WindowGeometry
-
-    torch.manual_seed(seed)
-    geom = {**WindowGeometry().__dict__, **geometry}
-    return LGPRNetModule(geometry=geom, **TINY)
+    return parse_runs_csv(GROUNDED / "runs.csv")
 
 
 @pytest.fixture(scope="session")
@@ -47,12 +25,3 @@ def tiny_onnx(tmp_path_factory):
     inputs, outputs = module.onnx_io_names()
     report = export_onnx(module, module.example_input_array, path, inputs, outputs, metadata=module.onnx_metadata())
     return path, report
-
-
-def straight_track(n: int = 201, step: float = 0.05, seed: int = 0):
-    """A straight map along +x: (frames (n, 11, 369) int8, vehicle poses (n, 3))."""
-    rng = np.random.default_rng(seed)
-    frames = rng.integers(-100, 100, size=(n, 11, 369), dtype=np.int8)
-    poses = np.zeros((n, 3))
-    poses[:, 0] = np.arange(n) * step
-    return frames, poses

@@ -5,7 +5,7 @@ import pytest
 
 from src.learning.lgprnet.windows import RouteSplit, WindowSampler, select_pairs
 from src.runtime.lgpr.windows import WindowGeometry
-from tests.lgprnet.conftest import PACKED, needs_data
+from tests.helpers.paths import GROUNDED, PACKED, needs_default_data
 
 SPLIT = RouteSplit(train=(0, 1, 2, 3), val=(4,), test=(5,))
 
@@ -15,7 +15,7 @@ def test_overlapping_routes_refused():
         RouteSplit(train=(0, 4), val=(4,), test=(5,))
 
 
-@needs_data
+@needs_default_data
 def test_pairs_follow_the_rule(runs):
     by_split = {w: select_pairs(runs, SPLIT, w) for w in ("train", "val", "test")}
     routes = {w: {r.route_id for p in ps for r in p} for w, ps in by_split.items()}
@@ -34,7 +34,7 @@ def val_sampler(runs):
     return WindowSampler(select_pairs(runs, SPLIT, "val"), PACKED, WindowGeometry(), miss_fraction=0.3)
 
 
-@needs_data
+@needs_default_data
 def test_batches_deterministic_by_seed(val_sampler):
     a = val_sampler.batch(np.random.default_rng([7, 1, 3]), 32)
     b = val_sampler.batch(np.random.default_rng([7, 1, 3]), 32)
@@ -44,7 +44,7 @@ def test_batches_deterministic_by_seed(val_sampler):
     assert not np.array_equal(a["x"], c["x"])
 
 
-@needs_data
+@needs_default_data
 def test_batch_shapes_and_labels(val_sampler):
     b = val_sampler.batch(np.random.default_rng(0), 256)
     assert b["x"].shape == (256, 10, 11, 369) and b["x"].dtype == np.float32
@@ -57,11 +57,11 @@ def test_batch_shapes_and_labels(val_sampler):
     assert set(np.unique(b["weather"])) <= {0, 1, 2}
 
 
-@needs_data
+@needs_default_data
 def test_datamodule_fresh_batches_per_epoch(tmp_path):
     from src.learning.lgprnet.datamodule import LGPRWindowDataModule
 
-    dm = LGPRWindowDataModule(root=str(PACKED.parents[2] / "grounded_synth"), packed_dir=str(PACKED.parent),
+    dm = LGPRWindowDataModule(root=str(GROUNDED), packed_dir=str(PACKED.parent),
                               routes={"train": [0, 1, 2, 3], "val": [4], "test": [5]},
                               geometry=WindowGeometry().__dict__, batch_size=4, train_batches=2, seed=3)
     dm.setup("fit")

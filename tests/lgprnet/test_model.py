@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from src.learning.lgprnet.net import N_LAYERS, LGPRNet
-from tests.lgprnet.conftest import tiny_module
+from tests.helpers.lgprnet import tiny_module
 
 
 def test_structure_20_layers_rectangular_kernels():
@@ -102,6 +102,15 @@ def test_hparams_are_plain_for_weights_only_checkpoints():
     assert not any(OmegaConf.is_config(v) for v in module.hparams.values())
 
 
+def test_a_misspelt_model_key_is_an_error():
+    """``model.widht=...`` must not train the default width silently (no catch-all **kwargs)."""
+    from src.learning.lgprnet.module import LGPRNetModule
+    from src.runtime.lgpr.windows import WindowGeometry
+
+    with pytest.raises(TypeError, match="widht"):
+        LGPRNetModule(geometry=WindowGeometry().__dict__, widht=0.0625)
+
+
 def test_correlation_features_known_answers():
     from src.learning.lgprnet.net import CorrelationFeatures
 
@@ -165,7 +174,7 @@ def test_lateral_from_the_correlation_peak_without_refinement():
 
 def test_lateral_peak_model_exports_to_onnx(tmp_path):
     from src.learning.onnx_export import export_onnx
-    from tests.lgprnet.conftest import TINY
+    from tests.helpers.lgprnet import TINY
 
     module = tiny_module()
     module = type(module)(geometry=module.geometry, **{**TINY, "lateral_refine": False}).eval()

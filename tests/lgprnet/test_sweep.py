@@ -6,12 +6,12 @@ import sys
 import pytest
 import yaml
 
-from tests.lgprnet.conftest import ROOT, needs_data
+from tests.helpers.paths import ROOT, needs_default_data
 
 pytest.importorskip("hydra_plugins.hydra_optuna_sweeper")
 
 
-@needs_data
+@needs_default_data
 def test_optuna_sweep_two_tiny_trials(tmp_path):
     cmd = [sys.executable, "train.py", "-m", "hparams_search=lgprnet_optuna",
            "hydra.sweeper.n_trials=2", "hydra.sweeper.sampler.n_startup_trials=2",

@@ -12,7 +12,7 @@ from src.runtime.lgpr.windows import (
     vehicle_to_array,
     window_labels,
 )
-from tests.lgprnet.conftest import straight_track
+from tests.helpers.lgprnet import straight_track
 
 GEOM = WindowGeometry(n_window=9, length_m=3.5, rot_range_rad=0.05)
 

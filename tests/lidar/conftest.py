@@ -1,12 +1,9 @@
 """Shared fixtures: a tiny synthetic lidar dataset (256 azimuth columns) and the real SemanticKITTI scans."""
 
-import os
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real")) / "lidar_semantickitti"
+from tests.helpers.paths import SEMANTICKITTI as REAL
+
 TINY_SENSOR = {"n_columns": 256}
 
 

@@ -1,4 +1,5 @@
-"""Readers: real SemanticKITTI scans (rings and non-returns recovered) and clear errors on bad files (SPEC 8)."""
+"""Readers: real SemanticKITTI scans (rings and non-returns recovered) and clear errors on bad files
+(ARCHITECTURE.md, Errors and safety)."""
 
 import numpy as np
 import pytest

@@ -5,13 +5,15 @@ import subprocess
 import sys
 
 import lightning as L
+import pytest
 import torch
 
 from src.learning.road_segmentation.datamodule import LidarDataModule
 from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
-from tests.lidar.conftest import ROOT
+from tests.helpers.paths import ROOT
 
 
+@pytest.mark.slow
 def test_train_py_model_svm(tiny_world, tmp_path):
     cmd = [sys.executable, "train.py", "model=svm", "trainer=cpu", f"data.root={tiny_world}",
            f"paths.log_dir={tmp_path}/logs", f"hydra.run.dir={tmp_path}/run"]
@@ -42,3 +44,30 @@ def test_pointnet_trains_on_the_datamodule(tiny_world):
 
 def test_sparseconv_trains_on_the_datamodule(tiny_world):
     _fit_one_step(RoadNetModule(arch="sparseconv", net={"widths": [4, 8], "voxel_size": 0.6}), tiny_world)
+
+
+def test_missing_world_is_reported_and_written_by_the_train_task(tmp_path, monkeypatch):
+    """The datamodule only reads the lidar world and names the command that writes it; the train
+    task's data step runs `simulate.py world=lidar` there first, when data.generate_if_missing."""
+    from omegaconf import OmegaConf
+
+    from src.tasks.requirements import datamodule_config, training_data
+
+    root = tmp_path / "none"
+    with pytest.raises(FileNotFoundError, match=f"{root}/split.csv: no lidar world; run `python simulate.py "
+                                                f"world=lidar world.root={root}`"):
+        LidarDataModule(root=str(root)).prepare_data()
+    with pytest.raises(ValueError, match="data.root"):
+        LidarDataModule()
+    assert LidarDataModule(source="semantickitti").hparams.semantickitti_dir.endswith("real/lidar_semantickitti")
+    calls = []
+    monkeypatch.setattr("src.tasks.simulate.run", calls.append)
+    data = {"_target_": "src.learning.road_segmentation.datamodule.LidarDataModule", "root": str(root),
+            "source": "synthetic", "generate_if_missing": True}
+    training_data(OmegaConf.create({"data": data}))
+    assert len(calls) == 1 and calls[0].world._target_ == "src.sim.lidar.dataset.generate_dataset"
+    assert calls[0].world.root == str(root) and calls[0].world.seed == 0      # the world of `simulate.py world=lidar`
+    for other in ({"generate_if_missing": False}, {"source": "semantickitti"}):
+        training_data(OmegaConf.create({"data": {**data, **other}}))
+    assert len(calls) == 1
+    assert "generate_if_missing" not in datamodule_config(OmegaConf.create(data))   # the data step's key only

@@ -1,4 +1,5 @@
-"""The synthetic lidar world: HDL-64 geometry, labels, non-returns, per-laser bias, on-disk format (SPEC 4)."""
+"""The synthetic lidar world: HDL-64 geometry, labels, non-returns, per-laser bias, on-disk format
+(thesis 3.3.2, 3.4.2)."""
 
 import csv
 import json

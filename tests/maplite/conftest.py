@@ -1,21 +1,9 @@
-"""Shared fixtures of the MapLite tests: small known maps built in memory."""
+"""Shared fixtures of the MapLite tests: small known maps built in memory (tests/helpers/sd_maps.py)."""
 
-from pathlib import Path
-
-import numpy as np
 import pytest
 
-from src.maps.sd_map import SDEdge, SDMap, SDNode
-
-REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
-
-
-def make_map(nodes: dict, edges: list, oneway=()) -> SDMap:
-    """nodes {id: (x, y)}, edges [(u, v)] straight polylines."""
-    n = {k: SDNode(k, np.asarray(v, dtype=float), "joint") for k, v in nodes.items()}
-    e = [SDEdge(i, u, v, np.array([nodes[u], nodes[v]], dtype=float), oneway=(i in oneway),
-                lanes_backward=0 if i in oneway else 1) for i, (u, v) in enumerate(edges)]
-    return SDMap(n, e, source="test")
+from src.maps.sd_map import SDMap
+from tests.helpers.sd_maps import make_map
 
 
 @pytest.fixture

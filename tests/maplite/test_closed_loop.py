@@ -1,4 +1,4 @@
-"""MapLite closed loop (thesis 3.4) on a small synthetic network, and the faults of issue 6."""
+"""MapLite closed loop (thesis 3.4) on a small synthetic network; faults degrade, never raise (ARCHITECTURE.md)."""
 
 import dataclasses
 
@@ -9,9 +9,10 @@ from src.geometry.se2 import to_frame
 from src.runtime.maplite.stack import MapLiteStack, StackParams
 from src.runtime.maplite.planning.mission import STOPPED, WAIT_GOAL
 from src.sim.maplite.closed_loop import Scenario, SimParams, drive, start_pose_towards
+from src.sim.maplite.latency import ComputeLatency, DelayedPipeline
 from src.sim.maplite.sensors import SensorParams
 from src.sim.maplite.world import WorldParams
-from tests.maplite.conftest import make_map
+from tests.helpers.sd_maps import make_map
 
 FAST = dict(variational_every=2)
 
@@ -81,8 +82,10 @@ def test_empty_offroad_scans_dropouts_and_bad_input_degrade(scenario):
     stack.on_scan(t + 2.6, np.full((10, 3), np.nan), np.ones(7, bool))
     stack.control(t + 2.65, float("nan"), 0.0, 0.05)
     assert stack.faults and "scan" in stack.faults[0]
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match=r"configs/maplite/stack.yaml: unknown keys \['lookahed'\]"):
         StackParams.from_dict({"lookahed": 8.0})
+    with pytest.raises(ValueError, match=r"stack.yaml.var: unknown keys \['goal_rnage'\]"):
+        StackParams.from_dict({"var": {"goal_rnage": 20.0}})
 
 
 def test_dropout_window_in_closed_loop(scenario):
@@ -95,11 +98,13 @@ def test_dropout_window_in_closed_loop(scenario):
 
 
 def _delivery_times(scenario, smart: bool):
-    """Tick at 100 Hz, scan at 10 Hz from t = 0.1 s; times at which a new path reaches the controller."""
+    """Tick at 100 Hz, scan at 10 Hz from t = 0.1 s through the simulator's latency model
+    (src/sim/maplite/latency.py); times at which a new path reaches the controller."""
     start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([150.0, 100.0]))
-    p = StackParams(smart_replanning=smart, full_replan_latency=0.1, fast_update_latency=0.0,
-                    perception_latency=0.03)
-    stack = MapLiteStack(scenario.map, start, p, distance_map=scenario.dmap, graph=scenario.graph)
+    # variational_every=1: every scan makes a new path (2, the default, keeps every other one)
+    stack = MapLiteStack(scenario.map, start, StackParams(smart_replanning=smart, variational_every=1),
+                         distance_map=scenario.dmap, graph=scenario.graph)
+    pipe = DelayedPipeline(stack, ComputeLatency(perception=0.03, fast_update=0.0, full_replan=0.1))
     assert stack.set_goal([150.0, 100.0])
     rng = np.random.default_rng(0)
     times, last = [], None
@@ -109,28 +114,39 @@ def _delivery_times(scenario, smart: bool):
         stack.on_imu(t, 0.0)
         if k % 10 == 0:
             pts = rng.uniform(-25, 25, (600, 2))
-            stack.on_scan(t, pts, np.abs(pts[:, 1]) < 3)
+            pipe.on_scan(t, pts, np.abs(pts[:, 1]) < 3)
             if k == 10:
                 assert stack.path_odom is None          # computed, but not delivered yet
-        stack.control(t, 0.0, 0.0, 0.01)
+        pipe.control(t, 0.0, 0.0, 0.01)
         if stack.path_odom is not None and stack.path_odom is not last:
             times.append(t)
             last = stack.path_odom
-    return np.array(times), stack
+    return np.array(times), stack, pipe
 
 
 def test_latency_model_delays_paths_and_skips_scans_when_the_planner_is_slow(scenario):
     # A* on every scan: 100 + 30 ms per scan > the 100 ms scan period -> a path every 130 ms
-    times, stack = _delivery_times(scenario, smart=False)
+    times, stack, pipe = _delivery_times(scenario, smart=False)
     assert times[0] == pytest.approx(0.1 + 0.13, abs=0.011)
     assert np.allclose(np.diff(times), 0.13, atol=0.011)
-    assert stack.counts["scans_skipped"] >= 1 and stack.replanner.stats["astar"] == len(times) + 1
+    assert pipe.scans_skipped >= 1 and stack.replanner.stats["astar"] == len(times) + 1
     # fast_update: only the first plan pays for A*, then every scan's path comes 30 ms after it
-    times, stack = _delivery_times(scenario, smart=True)
+    times, stack, pipe = _delivery_times(scenario, smart=True)
     assert times[0] == pytest.approx(0.23, abs=0.011)
     lag = times[2:] - np.round(times[2:] - 0.03, 1)
-    assert np.allclose(lag, 0.03, atol=0.011) and stack.counts["scans_skipped"] == 0
+    assert np.allclose(lag, 0.03, atol=0.011) and pipe.scans_skipped == 0
     assert stack.replanner.stats["astar"] == 1 and len(times) == 12 - 1
+
+
+def test_zero_latency_passes_scans_straight_to_the_stack(scenario):
+    """All latencies zero (the default): the path of a scan is there when on_scan returns."""
+    start, _ = start_pose_towards(scenario, np.array([20.0, 0.0]), np.array([150.0, 100.0]))
+    stack = MapLiteStack(scenario.map, start, StackParams(), distance_map=scenario.dmap, graph=scenario.graph)
+    pipe = DelayedPipeline(stack, SimParams().latency())
+    assert stack.set_goal([150.0, 100.0]) and not pipe.latency.modelled
+    pts = np.random.default_rng(0).uniform(-25, 25, (600, 2))
+    pipe.on_scan(0.1, pts, np.abs(pts[:, 1]) < 3)
+    assert stack.path_odom is not None and stack.counts["scans"] == 1 and not pipe.pending
 
 
 def test_perceived_road_ending_ahead_stops_the_car(scenario):

@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 from src.runtime.maplite.stack import StackParams
 from src.runtime.control.speed_control import SpeedLimits
 from src.runtime.maplite.planning.variational_planner import VariationalParams
-from tests.maplite.conftest import REAL
+from tests.helpers.paths import REAL_DATA as REAL
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -33,10 +33,10 @@ def test_stack_yaml_holds_thesis_defaults():
 def test_world_and_benchmark_compose_and_simulate_briefly(tmp_path):
     world = _compose("simulate", ["world=maplite"]).world
     bench = _compose("evaluate", ["benchmark=maplite"]).benchmark
-    assert world._target_ == "src.evaluation.maplite.simulate_world"
+    assert world._target_ == "src.sim.maplite.generate.simulate_world"
     assert bench.name == "maplite" and bench._target_ == "src.evaluation.maplite.run_benchmark"
     assert bench.random_km == 16.0 and bench.stack.lookahead == 8.0
-    from src.evaluation.maplite import simulate_world
+    from src.sim.maplite.generate import simulate_world
 
     cfg = OmegaConf.to_container(world, resolve=False)
     cfg.pop("_target_"), cfg.pop("_convert_")

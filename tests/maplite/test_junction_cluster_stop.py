@@ -1,5 +1,6 @@
-"""Where the car stops for a goal in a junction (issue 6 mission rule): ``junction_stop`` before the
-junction, and before the first of its nodes when OSM splits one junction into several close nodes."""
+"""Where the car stops for a goal in a junction (ours, on the mission of thesis 3.3.4): ``junction_stop``
+before the junction, and before the first of its nodes when OSM splits one junction into several close
+nodes."""
 
 import dataclasses
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from src.runtime.maplite.stack import MapLiteStack, StackParams
-from tests.maplite.conftest import make_map
+from tests.helpers.sd_maps import make_map
 
 
 def _stack(gap_m: float) -> MapLiteStack:

@@ -10,30 +10,14 @@ from src.runtime.maplite.localization.registration import (
     TopometricRegistration,
     scan_neg_log_likelihood,
 )
-from tests.maplite.conftest import make_map
+from tests.helpers.road_scans import scan_at
+from tests.helpers.sd_maps import make_map
 
 
 def l_map():
     """An L-shaped road: east along y = 0, then north along x = 100 (registration needs a corner
     to fix the along-road position; on a straight road the odometry prior holds it)."""
     return make_map({0: (-100.0, 0.0), 1: (100.0, 0.0), 2: (100.0, 150.0)}, [(0, 1), (1, 2)])
-
-
-_FINE = {}
-
-
-def scan_at(true_pose, sd_map, rng, n=3000, half_width=3.0, flip=0.05):
-    """Labelled ground points around ``true_pose``: road within half_width of the map's centreline."""
-    if id(sd_map) not in _FINE:
-        _FINE.clear()
-        _FINE[id(sd_map)] = RoadDistanceMap(sd_map, cell=0.1)
-    r = rng.uniform(2, 30, n)
-    a = rng.uniform(-np.pi, np.pi, n)
-    local = np.stack([r * np.cos(a), r * np.sin(a)], 1)
-    world = transform_points(true_pose, local)
-    d = _FINE[id(sd_map)].lookup(world)
-    labels = (d < half_width) ^ (rng.uniform(size=n) < flip)
-    return local, labels
 
 
 def test_distance_map_known_answer(straight_map):

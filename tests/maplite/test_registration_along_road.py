@@ -10,8 +10,8 @@ import pytest
 
 from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
 from src.runtime.maplite.localization.registration import RegistrationParams, TopometricRegistration
-from tests.maplite.conftest import make_map
-from tests.maplite.test_registration import scan_at
+from tests.helpers.road_scans import scan_at
+from tests.helpers.sd_maps import make_map
 
 
 def t_map():

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from src.runtime.maplite.stack import ROUTE_AHEAD_M, ROUTE_BEHIND_M, MapLiteStack, StackParams
-from src.runtime.maplite.planning.route_planner import RoadGraph
+from src.runtime.maplite.planning.road_graph import RoadGraph
 from src.sim.maplite.closed_loop import Scenario, drive
 from src.sim.maplite.sensors import SensorParams
 from src.sim.maplite.world import WorldParams
-from tests.maplite.conftest import make_map
+from tests.helpers.sd_maps import make_map
 
 # a road 0 -> 1 -> 2 east, and a block 2 -> 3 -> 4 -> 1 north of it
 NODES = {0: (0.0, 0.0), 1: (100.0, 0.0), 2: (200.0, 0.0), 3: (200.0, 100.0), 4: (100.0, 100.0)}

@@ -4,8 +4,8 @@ and no junction turn sharper than ``max_turn_deg`` anywhere on the route, the go
 import numpy as np
 import pytest
 
-from src.runtime.maplite.planning.route_planner import RoadGraph, RouteError
-from tests.maplite.conftest import make_map
+from src.runtime.maplite.planning.road_graph import RoadGraph, RouteError
+from tests.helpers.sd_maps import make_map
 
 # A road east 0 -> 1 -> 2, a spur from junction 1 back up to 3 at a 162 deg turn for a car coming
 # from 0, and a loop 2 -> 4 -> 5 -> 3 that reaches the spur from its other end.

@@ -7,7 +7,7 @@ import pytest
 
 from src.maps import MapFormatError, read_osm
 from src.maps.osm_reader import parse_maxspeed, way_attributes
-from tests.maplite.conftest import REAL
+from tests.helpers.paths import REAL_DATA as REAL
 
 # A T junction: a two-way main road (3 nodes) and a one-way side road joining at its middle node.
 OSM_T = """<?xml version='1.0' encoding='UTF-8'?>

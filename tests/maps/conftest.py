@@ -1,28 +1,13 @@
-"""Shared fixtures of the map tests: the real HD and SD map files and small known HD maps."""
-
-import os
-from pathlib import Path
+"""Fixtures of the map tests: the real HD maps (loaded once) and small known HD maps
+(tests/helpers/hd_maps.py builds them)."""
 
 import numpy as np
 import pytest
 
 from src.maps.hd_map import HDLane
-
-ROOT = Path(__file__).resolve().parents[2]
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", ROOT.parent / "shared" / "data" / "real"))
-HD_DIR = REAL / "hd_maps"
-SD_DIR = REAL / "sd_maps"
-KARLSRUHE = HD_DIR / "lanelet2_karlsruhe_mapping_example.osm"
-ANGLET = HD_DIR / "FRA_Anglet-1_1_T-1.xml"
-A9 = HD_DIR / "DEU_A9-3_1_T-1.xml"
-STARNBERG = HD_DIR / "DEU_Starnberg-1_1_T-1.xml"
-HD_FILES = [KARLSRUHE, ANGLET, A9, STARNBERG]
-
-
-def need(path: Path) -> Path:
-    if not path.is_file():
-        pytest.skip(f"{path}: real map fixture not present")
-    return path
+from tests.helpers.hd_maps import lane_from_centre, straight_lane
+from tests.helpers.paths import need
+from tests.helpers.real_maps import HD_FILES
 
 
 @pytest.fixture(scope="session")
@@ -33,29 +18,11 @@ def hd_maps():
     return {p.stem: load_hd_map(need(p)) for p in HD_FILES}
 
 
-def straight_lane(lane_id: int, y_right: float, y_left: float, x0: float = -50.0, x1: float = 50.0, **kw) -> HDLane:
-    """A straight lane along +x between y_right and y_left (reversed when x1 < x0)."""
-    x = np.array([x0, x1])
-    return HDLane(lane_id, left=np.stack([x, [y_left] * 2], 1), right=np.stack([x, [y_right] * 2], 1), **kw)
-
-
 @pytest.fixture
 def two_lane_lanes() -> dict:
     """A straight 100 m road along x with two 3.5 m lanes in the +x direction (lane 1 right, 2 left)."""
     return {1: straight_lane(1, -3.5, 0.0, left_kind="lane_line", right_kind="road_border", left_neighbour=2),
             2: straight_lane(2, 0.0, 3.5, left_kind="road_border", right_kind="lane_line", right_neighbour=1)}
-
-
-def lane_from_centre(lane_id: int, centre, width: float = 3.5, **kw) -> HDLane:
-    """A lane of constant width around a centreline polyline (boundaries offset along its normals,
-    road borders unless given)."""
-    kw.setdefault("left_kind", "road_border")
-    kw.setdefault("right_kind", "road_border")
-    c = np.asarray(centre, float)
-    t = np.gradient(c, axis=0)
-    t /= np.linalg.norm(t, axis=1, keepdims=True)
-    n = np.stack([-t[:, 1], t[:, 0]], 1)
-    return HDLane(lane_id, left=c + n * width / 2, right=c - n * width / 2, **kw)
 
 
 @pytest.fixture

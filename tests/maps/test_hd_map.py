@@ -6,7 +6,7 @@ import pytest
 from src.maps.errors import MapFormatError
 from src.maps.hd_map import HDLane, HDMap, polygon_centroid
 from src.maps.hd_structure import assemble_hd_map
-from tests.maps.conftest import straight_lane
+from tests.helpers.hd_maps import straight_lane
 
 
 def test_lane_centerline_polygon_length():

@@ -1,4 +1,4 @@
-"""The real HD maps in data/real/hd_maps load through the Lanelet2 / CommonRoad readers (thesis 4.3.1).
+"""The real HD maps (hd_maps/ in the real data folder) load through the Lanelet2 / CommonRoad readers (thesis 4.3.1).
 
 Expected numbers were read off the files (lanelet counts, the Anglet <intersection> element) and
 checked against renders of the geometry: Karlsruhe has a four-arm signalised crossing, two
@@ -14,7 +14,8 @@ import pytest
 
 from src.maps.hd_map import HDMap
 from src.geometry.utm import lonlat_to_utm
-from tests.maps.conftest import ANGLET, KARLSRUHE, STARNBERG, need
+from tests.helpers.paths import need
+from tests.helpers.real_maps import ANGLET, KARLSRUHE, STARNBERG
 
 # name: (vehicle lanes, roads, sections, intersections with lanes, lane-less junctions, routing components)
 EXPECTED = {

@@ -1,5 +1,5 @@
 """The SD map derived from an HD map keeps its topology, and its perturbation is bounded and smooth
-(thesis 4.3.1: SD prior with ~10 m centreline errors, correct topology; SPEC 4 BEV worlds)."""
+(thesis 4.3.1: SD prior with ~10 m centreline errors, correct topology; the BEV worlds' SD maps)."""
 
 import numpy as np
 import pytest
@@ -130,7 +130,7 @@ def test_displacement_field_correlation_length():
 
 def test_derived_sd_maps_are_usable_by_the_stack(hd_maps):
     from src.runtime.maplite.localization.road_distance_map import RoadDistanceMap
-    from src.runtime.maplite.planning.route_planner import RoadGraph
+    from src.runtime.maplite.planning.road_graph import RoadGraph
 
     sd = derive_sd_map(hd_maps["FRA_Anglet-1_1_T-1"], perturb_m=5.0)
     dm = RoadDistanceMap(sd)

@@ -6,7 +6,8 @@ import pytest
 
 from src.maps.errors import MapFormatError
 from src.maps.hd_loader import load_hd_map
-from tests.maps.conftest import ANGLET, KARLSRUHE, SD_DIR, need
+from tests.helpers.paths import need
+from tests.helpers.real_maps import ANGLET, KARLSRUHE, SD_DIR
 
 LANELET = """<lanelet id="{id}">
   <leftBound><point><x>0</x><y>2</y></point><point><x>10</x><y>2</y></point></leftBound>

@@ -1,10 +1,11 @@
-"""Every real OSM extract in data/real/sd_maps loads through the SD reader (thesis 3.3.1)."""
+"""Every real OSM extract (sd_maps/ in the real data folder) loads through the SD reader (thesis 3.3.1)."""
 
 import numpy as np
 import pytest
 
 from src.maps.osm_reader import read_osm
-from tests.maps.conftest import SD_DIR, need
+from tests.helpers.paths import need
+from tests.helpers.real_maps import SD_DIR
 
 # file: (nodes, edges, component sizes in nodes, edges of the largest component, one-way edges, epsg)
 EXPECTED = {

@@ -1,4 +1,4 @@
-"""The BEV world (issue 5; thesis 4.3.2, 4.4.1): scene physics, sensors, SDT, labels and the on-disk dataset."""
+"""The BEV world (thesis 4.3.2, 4.4.1): scene physics, sensors, SDT, labels and the on-disk dataset."""
 
 import json
 from dataclasses import replace
@@ -11,6 +11,7 @@ from src.maps.errors import MapFormatError
 from src.maps.hd_raster import LabelRasterizer, grid_coordinates
 from src.maps.sd_map import SDEdge, SDMap, SDNode
 from src.runtime.maplite2.bev.projection import BevGridSpec, CameraModel
+from src.runtime.maplite2.bev.sdt import sd_distance_channel
 from src.sim.bev.cameras import make_cameras, pixel_rays
 from src.sim.bev.drive import plan_drives
 from src.sim.bev.layout import assume_markings
@@ -18,11 +19,12 @@ from src.sim.bev.lidar import LidarParams
 from src.sim.bev.obstacles import CAR, Obstacles
 from src.sim.bev.raycast import cast
 from src.sim.bev.scene import Region, Scene, SceneParams
-from src.sim.bev.sdt import sd_distance
 from src.sim.bev.world import FrameMaker, generate, load_map, render_map
-from tests.sim.bev_helpers import ANGLET, TINY, straight_road, tiny_config, tiny_job
+from tests.helpers.bev_world import TINY, straight_road, tiny_config, tiny_job
+from tests.helpers.real_maps import ANGLET
 
 pytestmark = pytest.mark.skipif(not ANGLET.is_file(), reason="real HD map fixtures not present")
+ONE_DRIVE = {"tiny": {"drives": {"train": 1, "val": 1, "heldout": 1}}}   # world sizes: one drive per map
 
 
 def _flat_region(z: float = 0.0, size: int = 200, cell: float = 0.1) -> Region:
@@ -68,7 +70,7 @@ def test_sdt_is_zero_on_the_sd_centreline_and_grows_away_from_it():
                [SDEdge(0, 0, 1, np.array([[-100.0, 0.0], [100.0, 0.0]]))])
     spec = BevGridSpec.square(25.6)
     # vehicle 3.1 m right of the line, heading +x: the line runs along a column of cell centres
-    dist = sd_distance(sd, 0.0, -3.1, 0.0, spec, clip_m=10.0)
+    dist = sd_distance_channel(sd, (0.0, -3.1, 0.0), spec, clip_m=10.0)   # as the world renders it
     y_cells = spec.left - (np.arange(spec.shape[1]) + 0.5) * spec.resolution     # per column
     expect = np.minimum(np.abs(y_cells - 3.1), 10.0)
     assert dist.shape == spec.shape and np.isfinite(dist).all()
@@ -140,7 +142,7 @@ def test_parked_car_leaves_missing_data_behind_it(road):
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("bev") / "ds"
     summary = generate(str(root), maps={"anglet": str(ANGLET)}, split={"val": ["anglet"]},
-                       sizes={"tiny": {"drives": {"train": 1, "val": 1, "heldout": 1}}}, size="tiny", seed=5,
+                       sizes=ONE_DRIVE, size="tiny", seed=5,
                        progress=False, **tiny_config())
     return root, summary
 
@@ -191,7 +193,7 @@ def test_existing_dataset_with_the_same_settings_is_not_rewritten(dataset):
     root, _ = dataset
     before = (root / "manifest.json").stat().st_mtime_ns
     again = generate(str(root), maps={"anglet": str(ANGLET)}, split={"val": ["anglet"]},
-                     sizes={"tiny": {"drives": {"train": 1, "val": 1, "heldout": 1}}}, size="tiny", seed=5,
+                     sizes=ONE_DRIVE, size="tiny", seed=5,
                      progress=False, **tiny_config())
     assert again["status"] == "complete, not rewritten"
     assert (root / "manifest.json").stat().st_mtime_ns == before
@@ -215,7 +217,8 @@ def test_a_map_that_fails_to_load_names_the_file(tmp_path):
     bad = tmp_path / "broken_map.xml"
     bad.write_text("<commonRoad><lanelet id='1'><leftBound>")
     with pytest.raises(MapFormatError, match="broken_map.xml"):
-        generate(str(tmp_path / "ds"), maps={"broken": str(bad)}, split={"train": ["broken"]}, progress=False)
+        generate(str(tmp_path / "ds"), maps={"broken": str(bad)}, split={"train": ["broken"]}, sizes=ONE_DRIVE,
+                 size="tiny", progress=False)
     with pytest.raises(MapFormatError, match="no_such_map.osm"):
         load_map(tmp_path / "no_such_map.osm")
     assert not (tmp_path / "ds" / "manifest.json").exists()
@@ -223,25 +226,23 @@ def test_a_map_that_fails_to_load_names_the_file(tmp_path):
 
 def test_split_lists_must_name_known_maps(tmp_path):
     with pytest.raises(ValueError, match="not in maps"):
-        generate(str(tmp_path), maps={"a": str(ANGLET)}, split={"train": ["b"]}, progress=False)
+        generate(str(tmp_path), maps={"a": str(ANGLET)}, split={"train": ["b"]}, sizes=ONE_DRIVE, size="tiny",
+                 progress=False)
 
 
 def test_config_composes_with_real_maps_and_dataclass_parameters():
-    import os
     from pathlib import Path
 
-    from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
     from src.sim.bev.cameras import CameraParams
     from src.sim.bev.drive import DriveParams
     from src.sim.bev.scene import SceneParams
     from src.sim.bev.world import FrameParams, _params
+    from tests.helpers.hydra import compose
+    from tests.helpers.paths import ROOT
 
-    configs = Path(__file__).resolve().parents[2] / "configs"
-    os.environ.setdefault("MAPLITE_ROOT", str(configs.parent))
-    with initialize_config_dir(version_base="1.3", config_dir=str(configs)):
-        cfg = compose(config_name="simulate", overrides=["world=bev", "paths.root_dir=" + str(configs.parent)])
+    cfg = compose("simulate", ["world=bev", f"paths.root_dir={ROOT}"])
     world = OmegaConf.to_container(cfg.world, resolve=True)
     assert world["_target_"] == "src.sim.bev.world.generate" and world["root"].endswith("data/bev_synth")
     assert all(Path(p).is_file() for p in world["maps"].values())

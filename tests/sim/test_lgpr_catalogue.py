@@ -2,7 +2,6 @@
 
 import inspect
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,9 @@ from src.data.grounded.layout import LANES, ROAD_TYPES, WEATHERS
 from src.sim.lgpr.dataset import WorldParams, build_plan, generate_dataset
 from src.sim.lgpr.routes import RouteParams, default_routes, full_routes, min_route_distance
 from src.sim.lgpr.runs import GROUNDED_TOTAL_KM, TABLE_6_3_KM, CatalogueParams, km_by, plan, shares
+from tests.helpers.paths import ROOT
 
-CONFIG = Path(__file__).resolve().parents[2] / "configs" / "world" / "lgpr.yaml"
+CONFIG = ROOT / "configs" / "world" / "lgpr.yaml"
 
 
 def test_default_catalogue_counts():
@@ -117,7 +117,7 @@ def test_build_plan_matches_routes_to_plans():
 
 def _resolved_config():
     cfg = yaml.safe_load(CONFIG.read_text())
-    cfg["root"], cfg["size"], cfg["seed"] = "/tmp/x", "default", 0
+    cfg["root"], cfg["size"], cfg["seed"] = "unused_root", "default", 0
     return cfg
 
 

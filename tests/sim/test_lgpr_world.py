@@ -1,4 +1,4 @@
-"""Measured properties of the synthetic LGPR world (SPEC 4), with Eq. 5.1 on .gmr frames."""
+"""Measured properties of the synthetic LGPR world (thesis 5.4, 6.4), with Eq. 5.1 on .gmr frames."""
 
 import numpy as np
 import pytest

@@ -1,8 +1,5 @@
 """HD maps synthesised from real OSM extracts for the BEV world (src/sim/bev/osm_hd_maps.py, ours)."""
 
-import os
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -23,12 +20,12 @@ from src.sim.bev.osm_hd_maps import (
     widen_lanes,
 )
 from src.sim.bev.world import generate
+from tests.helpers.real_maps import OAKLAND, SD_DIR
 
-REAL = Path(os.environ.get("MAPLITE_REAL_DATA", Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real"))
-OAKLAND = REAL / "sd_maps" / "West-Oakland.osm.bz2"
-PLANET = REAL / "sd_maps" / "planet_10.068_48.135_10.071_48.137.osm"
+PLANET = SD_DIR / "planet_10.068_48.135_10.071_48.137.osm"
 pytestmark = pytest.mark.skipif(not OAKLAND.is_file(), reason="real SD map fixtures not present")
 LANE_W = 3.6
+SMALL = {"crops_per_source": 3, "wide_prob": 0.0}   # fewer windows, OSM lane counts: a quicker fixture
 
 
 def _prior() -> MapLitePrior:
@@ -55,7 +52,7 @@ def prior_file(tmp_path_factory):
 @pytest.fixture(scope="module")
 def synth(tmp_path_factory, prior_file):
     root = tmp_path_factory.mktemp("osm_maps")
-    return root, synthesise(str(root), {"oakland": str(OAKLAND)}, str(prior_file), seed=3)
+    return root, synthesise(str(root), {"oakland": str(OAKLAND)}, str(prior_file), SMALL, seed=3)
 
 
 def test_synthesised_map_loads_with_intersections_and_connected_lanes(synth):
@@ -106,9 +103,9 @@ def test_sampled_lane_widths_stay_in_range_and_vary_smoothly():
 
 
 def test_widening_gives_two_lanes_per_direction_to_the_named_classes_only():
-    p = SynthParams()
-    sd = read_osm(OAKLAND, highways=frozenset(p.highways))
-    assert widen_lanes(sd, p, 0) is sd                          # off by default
+    sd = read_osm(OAKLAND, highways=frozenset(SynthParams().highways))
+    assert widen_lanes(sd, SynthParams(wide_prob=0.0), 0) is sd   # off with probability 0
+    assert widen_lanes(sd, SynthParams(wide_classes=()), 0) is sd
     wide = widen_lanes(sd, SynthParams(wide_classes=("secondary",), wide_prob=1.0), 0)
     for a, b in zip(sd.edges, wide.edges):
         default = a.lanes_forward == 1 and a.lanes_backward in (0, 1)
@@ -127,8 +124,8 @@ def test_widening_gives_two_lanes_per_direction_to_the_named_classes_only():
 
 def test_same_seed_gives_the_same_files_other_seed_differs(synth, prior_file, tmp_path):
     root, man = synth
-    a = synthesise(str(tmp_path / "a"), {"oakland": str(OAKLAND)}, str(prior_file), seed=3)
-    b = synthesise(str(tmp_path / "b"), {"oakland": str(OAKLAND)}, str(prior_file), seed=4)
+    a = synthesise(str(tmp_path / "a"), {"oakland": str(OAKLAND)}, str(prior_file), SMALL, seed=3)
+    b = synthesise(str(tmp_path / "b"), {"oakland": str(OAKLAND)}, str(prior_file), SMALL, seed=4)
     f = man["maps"][0]["file"]
     assert (tmp_path / "a" / f).read_bytes() == (root / f).read_bytes()
     assert (tmp_path / "b" / f).read_bytes() != (root / f).read_bytes()
@@ -138,7 +135,7 @@ def test_same_seed_gives_the_same_files_other_seed_differs(synth, prior_file, tm
 def test_complete_folder_is_not_rewritten(synth, prior_file):
     root, man = synth
     before = (root / "manifest.json").stat().st_mtime_ns
-    again = synthesise(str(root), {"oakland": str(OAKLAND)}, str(prior_file), seed=3)
+    again = synthesise(str(root), {"oakland": str(OAKLAND)}, str(prior_file), SMALL, seed=3)
     assert man["rewritten"] and not again["rewritten"]
     assert {**again, "rewritten": True} == man and (root / "manifest.json").stat().st_mtime_ns == before
 
@@ -165,7 +162,7 @@ def test_bad_sd_sources_give_clear_errors(tmp_path, prior_file):
 def test_extra_train_map_may_not_clash_with_a_world_map(tmp_path):
     with pytest.raises(ValueError, match="extra train map 'a' clashes"):
         generate(str(tmp_path), maps={"a": "a.osm"}, split={"train": ["a"]}, extra_train={"a": "b.osm"},
-                 progress=False)
+                 sizes={"default": {"drives": {"train": 1}}}, progress=False)
 
 
 def _t_junction() -> SDMap:

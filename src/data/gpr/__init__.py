@@ -1,5 +1,5 @@
 """Readers for real ground-penetrating-radar recordings (GSSI DZT), used to check the synthetic
-LGPR world (thesis 5.4, SPEC section 4) against real radar data."""
+LGPR world (thesis 5.4) against real radar data."""
 
 from src.data.gpr.dzt import DztHeader, DztLine, parse_header, read_dzt
 

@@ -1,10 +1,10 @@
-"""B-scan statistics for comparing synthetic LGPR data with real GPR lines (thesis 5.4, SPEC 4).
+"""B-scan statistics for comparing synthetic LGPR data with real GPR lines (thesis 5.4).
 
 A B-scan is an (n_traces, n_samples) array: traces along the track, samples along two-way time
 (depth). Two statistics summarise what a localizer sees:
 
 - the along-track autocorrelation length: how far the vehicle must move before a trace stops
-  resembling the last one (the thesis's sensor resolves 20-30 cm structure, SPEC 4);
+  resembling the last one (the thesis's sensor resolves 20-30 cm structure, 5.4);
 - the depth (vertical) amplitude spectrum: the band the radar wavelet occupies (100-400 MHz
   for the thesis's LGPR, around 400 MHz for the 400 MHz GSSI antenna).
 """

@@ -1,4 +1,4 @@
-"""Reader for GSSI DZT ground-penetrating-radar lines (the real GPR fixture of SPEC section 8).
+"""Reader for GSSI DZT ground-penetrating-radar lines (a real GPR fixture, ARCHITECTURE.md "Paths": paths.real_data_dir).
 
 The thesis's LGPR (5.4.1) is an impulse radar array of 11 channels; the one real GPR recording we
 have is a single-channel GSSI line (400 MHz antenna), used to compare the synthetic B-scans of

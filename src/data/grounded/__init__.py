@@ -1,4 +1,4 @@
-"""GROUNDED dataset layer (thesis ch. 6.4-6.5, SPEC section 3).
+"""GROUNDED dataset layer (thesis ch. 6.4-6.5).
 
 - ``layout``: paths, CSV headers, allowed values, ``RunInfo`` (the one documented place).
 - ``writer.GroundedWriter``: writes the layout (the simulator uses it).

@@ -1,7 +1,7 @@
 """Map/target run selection of the two GROUNDED benchmark challenges (thesis 6.3).
 
 - Localization in Weather (6.3.1): the map and the target run follow the same route, lane and
-  direction; maps come from clear runs only (SPEC section 3); targets are the other runs of that
+  direction; maps come from clear runs only (ours, as in the example of 6.3.1); targets are the other runs of that
   route in any weather (a clear target against another clear run is the fair-weather reference).
 - Multi-lane Mapping (6.3.2): maps are the left/center/right runs of a route (stitched into one
   map); targets are the route's 'changing' runs, which are never used for mapping or training.

@@ -216,10 +216,6 @@ def _diagnose_rows(body: bytes, ncols: int, path, line0: int, names, convert, al
                                           field=field, expected=allowed) from None
 
 
-def _format_value(v: float, integer: bool) -> str:
-    return str(int(v)) if integer else repr(float(v))
-
-
 def format_table(columns: Sequence[str], array, integer_columns: Iterable[str] = ()) -> bytes:
     """CSV bytes with a header row; integer columns as ints, floats in shortest round-trip form."""
     arr = np.asarray(array, dtype=np.float64)
@@ -231,10 +227,6 @@ def format_table(columns: Sequence[str], array, integer_columns: Iterable[str] =
     lines = [",".join(columns)]
     lines.extend(fmt % tuple(row) for row in arr.tolist())
     return ("\n".join(lines) + "\n").encode()
-
-
-def write_table(path: Path | str, columns: Sequence[str], array, integer_columns: Iterable[str] = ()) -> None:
-    atomic_write_bytes(path, format_table(columns, array, integer_columns))
 
 
 # ---- LGPR frames -------------------------------------------------------------------------------

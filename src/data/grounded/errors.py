@@ -1,4 +1,4 @@
-"""The one error type of the GROUNDED data layer (SPEC section 8, thesis 6.4).
+"""The one error type of the GROUNDED data layer (thesis 6.4; ARCHITECTURE.md "Errors and safety").
 
 Every malformed input (truncated or non-numeric frame file, missing sensor directory,
 non-monotonic timestamps, NaN poses, values not allowed by Table 6.2, ...) raises

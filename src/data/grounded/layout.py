@@ -1,4 +1,4 @@
-"""The GROUNDED on-disk layout: paths, CSV headers, allowed values (thesis 6.4, SPEC section 3).
+"""The GROUNDED on-disk layout: paths, CSV headers, allowed values (thesis 6.4).
 
 This module is the one documented place for the file names and column headers. The thesis does
 not print CSV headers; the ones below are ours. Readers also accept header-less files with the

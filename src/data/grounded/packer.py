@@ -1,4 +1,4 @@
-"""Pack a GROUNDED run into memory-mappable arrays (SPEC section 3; thesis 6.4.2, 5.6.3).
+"""Pack a GROUNDED run into memory-mappable arrays (thesis 6.4.2, 5.6.3).
 
 Reading ~100k small CSV frame files per run is too slow for training, so a run is converted once
 into ``{kind}.npy`` (N, 11, 369) int8 per frame kind plus ``poses.npy`` (ground truth per frame,

@@ -1,7 +1,7 @@
 """Write a dataset in the GROUNDED layout (thesis 6.4; paths and headers in ``layout``).
 
 The simulator writes through this module so synthetic data has exactly the on-disk form of the
-real dataset (SPEC section 2: synthetic data never bypasses the readers).
+real dataset (ARCHITECTURE.md "Data flow": synthetic data never bypasses the readers).
 
 Atomicity: a run is assembled in a hidden sibling directory ``runs/.run_XXXX.partial-*`` and
 renamed to ``runs/run_XXXX`` only when its context exits cleanly, after the index CSVs have been

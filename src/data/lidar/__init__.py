@@ -1,4 +1,4 @@
-"""Lidar road-segmentation data (thesis 3.3.2, 3.4.2): scans, labels, readers, datamodule, metrics.
+"""Lidar road-segmentation data (thesis 3.3.2, 3.4.2): scans, labels, readers, range images.
 
 - ``scan``: the ``Scan`` every reader returns and the road mapping: road = SemanticKITTI
   {40 road, 44 parking, 60 lane-marking}; every other class (sidewalk 48, other-ground 49,
@@ -6,7 +6,8 @@
   are unknown and not scored. The synthetic world writes the same class ids.
 - ``semantickitti``: real ``.bin`` + ``.label`` scans (rings and non-returns recovered).
 - ``pcd`` / ``labels``: the synthetic world's organised PCD scans and SemanticKITTI label files.
-- ``dataset`` / ``datamodule``: torch datasets and the LightningDataModule the three models share.
-- ``metrics``: Table 3.1's precision, recall, F1 and accuracy.
+- ``range_image``: rings and non-returns of an unorganised scan, recovered from the point angles.
+(The torch dataset and datamodule are in src.learning.road_segmentation; Table 3.1's metrics in
+src.evaluation.metrics.road_segmentation.)
 Malformed files raise ``LidarFormatError`` naming the file.
 """

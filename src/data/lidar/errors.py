@@ -1,4 +1,4 @@
-"""The error raised for malformed lidar files (SPEC 8): it names the file and the expected form."""
+"""The error raised for malformed lidar files (ARCHITECTURE.md "Errors and safety"): it names the file and the expected form."""
 
 
 class LidarFormatError(ValueError):

@@ -1,4 +1,4 @@
-"""PCD scans with road labels: the on-disk format of the synthetic lidar world (SPEC 2, 4; thesis 3.3.2).
+"""PCD scans with road labels: the on-disk format of the synthetic lidar world (thesis 3.3.2).
 
 A scan is an organised binary PCD (pypcd4), ``height`` = 64 rings, ``width`` = azimuth columns,
 fields ``x y z intensity`` (float32), ``ring`` (uint16, 0 = top laser) and ``returned`` (uint8, 0

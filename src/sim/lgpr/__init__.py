@@ -1,4 +1,4 @@
-"""Synthetic LGPR world: the embedded default GROUNDED dataset (SPEC 4; thesis 5.4, 5.6, 6.3-6.5).
+"""Synthetic LGPR world: the embedded default GROUNDED dataset (thesis 5.4, 5.6, 6.3-6.5).
 
 Modules, one job each: ``fields`` (procedural random fields), ``subsurface`` (3-D reflectivity),
 ``weather`` (ground state per weather), ``calibration`` (per-day sensor drift and calibration

@@ -1,4 +1,4 @@
-"""Generate the synthetic GROUNDED dataset: the project's embedded LGPR default (SPEC 4, thesis 6.4).
+"""Generate the synthetic GROUNDED dataset: the project's embedded LGPR default (thesis 6.4).
 
 ``generate_dataset`` plans the runs (``runs``), cuts the routes (``routes``), and in a process
 pool drives every run (``vehicle``), renders its LGPR frames from the shared procedural world
@@ -323,10 +323,3 @@ def load_manifest(root) -> dict:
     if doc is None:
         raise FileNotFoundError(f"{Path(root) / MANIFEST} missing or unreadable; not a generated dataset?")
     return doc
-
-
-def remove_dataset(root) -> None:
-    """Delete a generated dataset directory (only if it has a manifest)."""
-    root = Path(root)
-    if (root / MANIFEST).is_file() or (root / PARTIAL_MANIFEST).is_file():
-        shutil.rmtree(root)

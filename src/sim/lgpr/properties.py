@@ -1,4 +1,4 @@
-"""Measuring the world's properties the way the localizer sees them (thesis Eq. 5.1, SPEC 4).
+"""Measuring the world's properties the way the localizer sees them (thesis Eq. 5.1).
 
 Used by the tests and the benchmark to check that the synthetic world has the correlation
 structure the thesis's methods rely on: high correlation at the same pose across days, low

@@ -1,7 +1,7 @@
 """Road geometry of the synthetic GROUNDED routes, cut from a real drive (thesis 6.4.1).
 
 Route shapes come from the KITTI odometry sequence 00 ground truth (a real car drive through
-Karlsruhe, ``data/real/trajectories/KITTI_00_gt.txt``: 3x4 left-camera poses, z forward, x right,
+Karlsruhe, ``trajectories/KITTI_00_gt.txt`` in the real data folder: 3x4 left-camera poses, z forward, x right,
 y down, so the ground plane is x-z). The drive is geo-referenced to a plausible place in
 Karlsruhe (``origin_lon``/``origin_lat``; KITTI does not publish it, so this is ours) with the
 camera's start heading north, and cut into pieces that never come within ``min_separation_m`` of
@@ -28,8 +28,9 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
 from src.geometry.utm import lonlat_to_utm, utm_to_lonlat
+from src.utils.paths import real_data_dir
 
-DEFAULT_KITTI = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "real" / "trajectories" / "KITTI_00_gt.txt"
+KITTI_FILE = Path("trajectories") / "KITTI_00_gt.txt"   # inside the real data folder
 
 
 @dataclass(frozen=True)
@@ -68,21 +69,13 @@ class Route:
 
 
 def resolve_kitti_path(path: str | Path | None = None) -> Path:
-    """The KITTI trajectory file: explicit path, $MAPLITE_REAL_DATA, or the shared fixture folder."""
-    import os
-
-    candidates = []
-    if path:
-        candidates.append(Path(path))
-    env = os.environ.get("MAPLITE_REAL_DATA")
-    if env:
-        candidates.append(Path(env) / "trajectories" / "KITTI_00_gt.txt")
-    candidates += [DEFAULT_KITTI, Path("/work/shared/data/real/trajectories/KITTI_00_gt.txt")]
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise FileNotFoundError(f"KITTI_00_gt.txt not found; tried {[str(c) for c in candidates]} "
-                            "(set world.routes.kitti_path or MAPLITE_REAL_DATA)")
+    """The KITTI trajectory file: ``path`` when given, else ``trajectories/KITTI_00_gt.txt`` in the
+    real data folder (src.utils.paths.real_data_dir: $MAPLITE_REAL_DATA, else ../shared/data/real)."""
+    candidate = Path(path) if path else real_data_dir() / KITTI_FILE
+    if not candidate.is_file():
+        raise FileNotFoundError(f"{candidate}: KITTI_00_gt.txt not found "
+                                "(set world.routes.kitti_path or MAPLITE_REAL_DATA)")
+    return candidate
 
 
 @lru_cache(maxsize=4)

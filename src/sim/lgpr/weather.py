@@ -73,10 +73,3 @@ def ground_state(weather: str, severity: float, params: WeatherParams | None = N
         return GroundState(weather, sev, eps0, 1.0, 1.0, 1.0 - p.snow_transmission_loss * sev, float(delay),
                            p.snow_clutter * sev, p.snow_clutter_depth_m)
     return GroundState("clear", 0.0, eps0, 1.0, 1.0, 1.0, 0.0, 0.0, p.snow_clutter_depth_m)
-
-
-def sample_ground_state(weather: str, rng: np.random.Generator, params: WeatherParams | None = None) -> GroundState:
-    """Draw a run's severity uniformly from ``severity_range`` (clear has none)."""
-    p = params or WeatherParams()
-    sev = 0.0 if weather == "clear" else float(rng.uniform(*p.severity_range))
-    return ground_state(weather, sev, p)

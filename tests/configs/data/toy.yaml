@@ -1,4 +1,4 @@
-_target_: tests.toy.ToyDataModule
+_target_: tests.helpers.toy.ToyDataModule
 n: 256
 dim: 4
 batch_size: 32

@@ -1,4 +1,4 @@
-_target_: tests.toy.ToyRegressor
+_target_: tests.helpers.toy.ToyRegressor
 name: toy
 dim: 4
 lr: 0.05

@@ -1,8 +1,7 @@
-"""Small inputs for the BEV world tests: a straight two-lane road HD map and CPU-tiny sensor settings."""
+"""Small inputs for the BEV world tests (thesis 4.3.2): a straight two-lane road HD map and CPU-tiny
+sensor settings."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -14,8 +13,6 @@ from src.sim.bev.lidar import LidarParams
 from src.sim.bev.scene import SceneParams
 from src.sim.bev.world import FrameParams, _Job
 
-REAL_MAPS = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real" / "hd_maps"
-ANGLET = REAL_MAPS / "FRA_Anglet-1_1_T-1.xml"
 LANE_W = 3.5
 
 
