@@ -23,8 +23,8 @@ estimator_config: ${paths.root_dir}/configs/estimator/hdmap.yaml   # HDMapEstima
 estimator: {}             # overrides of estimator_config's values
 corner_round: null        # ours (beyond the thesis): intersection-corner shape k (hdmap_render: 0 = the thesis's
                           #   straight chords, 1 = circular arcs); null = the prior file's value, which
-                          #   `train.py model=maplite_prior` fits on the train maps (0.25: fit IoU 0.9512 / 0.9520 /
-                          #   0.9514 at k = 0 / 0.25 / 1); a prior file fitted before the field existed reads as 0.
+                          #   `train.py model=maplite_prior` fits on the train maps; a prior file fitted before the
+                          #   field existed reads as 0.
                           #   A prior file with the per-corner type (model.fit.corner_params) gives one k per
                           #   corner in Theta, estimated online; a number here forces one global k for every
                           #   corner (the model without that type, exactly as before it existed)

@@ -62,9 +62,8 @@ every: 1                      # localize every k-th sweep (1: the sensor's 126 H
 max_frames: 0                 # 0: whole run
 # none: the fixes alone (thesis 5.7.4 scores Table 5.1 on the localizer directly); ekf: through the
 # dual EKF of 5.4.3 on the run's wheel encoders and IMU (localize_run(..., odometry=...), or
-# `evaluate.py benchmark=weather benchmark.fusion=ekf`). Measured there on the first 300 sweeps of
-# each run: rain mean error 0.56 -> 0.14 m, snow 0.067 -> 0.064 m, clear yaw RMSE 0.0069 -> 0.0021
-# rad, but clear mean error +0.4 mm and longitudinal RMSE +1.1 mm; so not the default
+# `evaluate.py benchmark=weather benchmark.fusion=ekf`). Off by default: clear weather gets slightly
+# worse (experiments/README.md, "LGPR tracking: fusion in the dual EKF")
 fusion: none
 lost_after_s: 0.5             # ours: no fix for this long -> re-initialise from the unit's GPS
 velocity_window_s: 0.25       # ours: constant-velocity motion model, a line fitted to recent fixes (no odometry)
