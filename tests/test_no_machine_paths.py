@@ -19,7 +19,7 @@ import pytest
 from tests.helpers.paths import ROOT
 
 # machine roots; a path counts when the root starts it (not inside a longer relative path such as
-# logs/tmp/ or a URL's path)
+# logs/<root>/ or a URL's path)
 MACHINE_ROOTS = ("work", "home", "tmp", "root", "Users", "mnt", "scratch")
 PATTERN = re.compile(r"(?<![\w.~/])/(?:" + "|".join(MACHINE_ROOTS) + r")/")
 # Markdown file -> substrings of lines that may carry such a path (a documented user example).

@@ -1,7 +1,5 @@
 """EKF of thesis 5.4.3: known answers, gating, late measurements, and the real ROS bag."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -15,7 +13,6 @@ from src.runtime.ekf import (
     make_local_ekf,
 )
 from tests.helpers.paths import REAL_DATA as REAL
-from tests.helpers.paths import ROOT
 
 
 def drive(f, v, w, T, dt=0.02):
@@ -93,10 +90,9 @@ def test_global_instance_converges_to_fixes():
 
 def test_real_bag_fusion_beats_wheel_odometry():
     bag = REAL / "sensor_logs" / "robot_localization_test1.bag"
-    spec = importlib.util.spec_from_file_location("bag", ROOT / "experiments" / "maplite_ekf_bag.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    res = mod.fuse(mod.read_bag(bag))
+    from src.evaluation.ekf_bag import fuse, read_bag
+
+    res = fuse(read_bag(bag))
     assert res["gps_length_m"] > 300
     assert res["imu_axis"] == 1                      # the Husky IMU is mounted with y up
     assert res["rmse_fused_m"] < res["rmse_wheel_m"] < 15.0
