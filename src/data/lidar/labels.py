@@ -11,19 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from src.data.lidar.errors import LidarFormatError
+from src.data.lidar.errors import LidarFormatError, record_count
 
 
 def read_label_file(path: str | Path, n_points: int) -> np.ndarray:
     """Semantic classes (uint16) of a .label file that must hold exactly ``n_points`` entries."""
     path = Path(path)
-    if not path.is_file():
-        raise LidarFormatError(f"{path}: label file not found")
-    size = path.stat().st_size
-    if size % 4:
-        raise LidarFormatError(f"{path}: {size} bytes is not a multiple of 4; expected uint32 labels")
-    if size // 4 != n_points:
-        raise LidarFormatError(f"{path}: {size // 4} labels for a scan of {n_points} points; expected one per point")
+    n_labels = record_count(path, 4, "label file", "uint32 labels")
+    if n_labels != n_points:
+        raise LidarFormatError(f"{path}: {n_labels} labels for a scan of {n_points} points; expected one per point")
     return (np.fromfile(path, dtype="<u4") & 0xFFFF).astype(np.uint16)
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from src.data.lidar.errors import LidarFormatError
+from src.data.lidar.errors import record_count
 from src.data.lidar.labels import read_label_file
 from src.data.lidar.scan import Scan, check_points, road_labels
 from src.data.lidar.range_image import azimuth_columns, missing_cells, recover_rings
@@ -22,11 +22,7 @@ from src.data.lidar.range_image import azimuth_columns, missing_cells, recover_r
 def read_bin(path: str | Path) -> np.ndarray:
     """(N, 4) float32 x, y, z, remission of a KITTI .bin file."""
     path = Path(path)
-    if not path.is_file():
-        raise LidarFormatError(f"{path}: scan file not found")
-    size = path.stat().st_size
-    if size % 16:
-        raise LidarFormatError(f"{path}: {size} bytes is not a multiple of 16; expected float32 x, y, z, remission rows")
+    record_count(path, 16, "scan file", "float32 x, y, z, remission rows")
     points = np.fromfile(path, dtype="<f4").reshape(-1, 4)
     check_points(path, points[:, :3])
     return points
