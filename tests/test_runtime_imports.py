@@ -1,4 +1,4 @@
-"""The car runtime, geometry, maps and metrics import with torch, lightning, hydra and wandb unimportable
+"""The car runtime, utils, geometry, maps and metrics import with torch, lightning, hydra and wandb unimportable
 (ARCHITECTURE.md, "The torch boundary")."""
 
 import pkgutil
@@ -17,9 +17,9 @@ class Block(importlib.abc.MetaPathFinder):
         if name.split(".")[0] in BLOCKED:
             raise ImportError(f"{name} is blocked for the runtime")
 sys.meta_path.insert(0, Block())
-import importlib, pkgutil, src.runtime, src.geometry, src.maps, src.evaluation.metrics
+import importlib, pkgutil, src.utils, src.runtime, src.geometry, src.maps, src.evaluation.metrics
 mods = []
-for pkg in (src.runtime, src.geometry, src.maps, src.evaluation.metrics):
+for pkg in (src.utils, src.runtime, src.geometry, src.maps, src.evaluation.metrics):
     for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
         importlib.import_module(info.name)
         mods.append(info.name)
