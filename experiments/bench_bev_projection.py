@@ -1,4 +1,4 @@
-"""Benchmark of the MapLite 2.0 perception front end on one CPU core (thesis 4.3.2; medians, ratios:
+"""Speed of the MapLite 2.0 perception front end on one CPU core (thesis 4.3.2; medians, ratios:
 ARCHITECTURE.md, Tests and experiments).
 
 Measures, in one process on one thread:

@@ -1,4 +1,4 @@
-"""Benchmark of the BEV segmenter per frame on CPU (thesis 4.3.2; medians, ratios:
+"""Speed of the BEV segmenter per frame on CPU (thesis 4.3.2; medians, ratios:
 ARCHITECTURE.md, Tests and experiments).
 
 Measures, in one process on the same BEV frame at the default grid (256 x 256 cells at 0.2 m

@@ -1,4 +1,4 @@
-"""Benchmark of the GROUNDED data layer I/O (thesis 6.4; medians and ratios:
+"""Speed of the GROUNDED data layer I/O (thesis 6.4; medians and ratios:
 ARCHITECTURE.md, Tests and experiments).
 
 Writes a small synthetic run (default 2,000 LGPR frames, both .gpr and .gmr) to a temp dir with

@@ -1,4 +1,4 @@
-"""Benchmark of the online structured HD map estimator (thesis 4.3.3 "Belief Update") on one CPU core.
+"""Speed of the online structured HD map estimator (thesis 4.3.3 "Belief Update") on one CPU core.
 
 The goal (ours): an estimator update per frame with the in-view parameters of one intersection at
 256 x 256, 0.2 m in at most 100 ms (10 Hz). Measured, CPU time (time.process_time) and wall time,

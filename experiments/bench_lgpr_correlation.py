@@ -1,4 +1,4 @@
-"""Benchmark of the LGPR correlation localizer (thesis 5.4.2: it must keep up with the 126 Hz sensor).
+"""Speed of the LGPR correlation localizer (thesis 5.4.2: it must keep up with the 126 Hz sensor).
 
 On one core (BLAS threads pinned to 1): sweeps per second in tracking mode (prior within a few
 cm, the 'tracking' level) and in wide search (prior anywhere within +-2 m, the 'wide' level),

@@ -1,4 +1,4 @@
-"""Benchmark of the synthetic LGPR world generator (thesis 5.4, 6.5; medians and
+"""Speed of the synthetic LGPR world generator (thesis 5.4, 6.5; medians and
 ratios: ARCHITECTURE.md, Tests and experiments).
 
 Measures, single process and one BLAS thread (i.e. per core):

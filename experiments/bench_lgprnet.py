@@ -1,4 +1,4 @@
-"""Benchmark LGPRNet (thesis 5.6; ARCHITECTURE.md, "Tests and experiments"): medians and ratios in one run.
+"""Speed of LGPRNet (thesis 5.6; ARCHITECTURE.md, "Tests and experiments"): medians and ratios in one run.
 
 - ONNX on one CPU thread, batch 1: frames/s against the sensor's 126 Hz and against the same
   model in torch (1 thread, eval, no grad);

@@ -1,4 +1,4 @@
-"""MapLite benchmarks (thesis 3.3.3-3.3.5, 5.4.3): medians on one core.
+"""Speed of MapLite's parts (thesis 3.3.3-3.3.5, 5.4.3): medians on one core.
 
 `python experiments/bench_maplite.py` -> experiments/results/bench_maplite.json
 

@@ -1,4 +1,4 @@
-"""Benchmark of the car-side MapLite 2.0 pipeline per frame on one CPU core (thesis 4.3, Fig. 4-2).
+"""Speed of the car-side MapLite 2.0 pipeline per frame on one CPU core (thesis 4.3, Fig. 4-2).
 
 One drive through intersection 1 of the held-out real map DEU_Starnberg-1_1_T-1 (its SD map derived
 with 8 m perturbation, seed 0; the MapLite prior fitted on the two train maps, as

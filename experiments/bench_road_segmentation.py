@@ -1,4 +1,4 @@
-"""Benchmark of road segmentation per scan on one CPU core (thesis 3.3.2 / Table 3.1; medians,
+"""Speed of road segmentation per scan on one CPU core (thesis 3.3.2 / Table 3.1; medians,
 ratios: ARCHITECTURE.md, Tests and experiments).
 
 Measures, in one process and on the same ~130k-point scan (a full 64 x 2048 revolution of the
