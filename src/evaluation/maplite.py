@@ -37,6 +37,7 @@ from src.sim.maplite.closed_loop import (
 )
 from src.sim.maplite.generate import load_scenario, plot_run, single_thread
 from src.utils.config import from_mapping
+from src.utils.paths import display_path
 
 ABLATIONS = {
     "maplite": {},
@@ -259,7 +260,7 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
     if ml is not None:
         plot_run(sc, ml, out.parent / "maplite_run.png", "MapLite on the test route: SD map, true road, driven and odometry paths")
     report["wall_s"] = {"total": round(time.perf_counter() - t0, 1), **walls}
-    report["map"] = sc.map.source
+    report["map"] = display_path(sc.map.source)
     report["config"] = {k: getattr(bench, k) for k in ("seed", "route_length", "route_min_intersections", "random_km",
                                                     "full_replan_latency_s", "fast_update_latency_s",
                                                     "perception_latency_s")}

@@ -40,6 +40,7 @@ from src.data.grounded.challenges import localization_in_weather_pairs
 from src.data.grounded.reader import GroundedDataset
 from src.evaluation.metrics import grounded as benchmarks
 from src.runtime.lgpr.fusion import Odometry
+from src.utils.paths import display_path
 
 CONFIG_FILE = "configs/benchmark/weather.yaml"
 
@@ -234,7 +235,7 @@ def run_weather_benchmark(*, name, routes, target_weathers, run_ids, every, max_
                       if lgprnet_reason is None or k == "correlation"}
     result["settings"] = {"routes": list(b.routes), "every": int(b.every), "max_frames": corr_cfg["max_frames"],
                           "fusion": {"correlation": corr_fusion, "lgprnet": lgprnet_run_cfg.fusion},
-                          "lgprnet_onnx": str(onnx) if onnx else None, "packed_dir": str(root),
+                          "lgprnet_onnx": display_path(onnx) if onnx else None, "packed_dir": display_path(root),
                           "errors_over": "all localized frames (no-fix frames carry the coasting pose)"}
     result["thesis"] = {"mean": THESIS_MEAN, "lateral_mean": THESIS_LATERAL, "longitudinal_mean": THESIS_LONGITUDINAL,
                         "score": THESIS_SCORE}
