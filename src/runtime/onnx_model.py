@@ -14,10 +14,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from src.utils.errors import MapliteError
+
 METADATA_PREFIX = "maplite."
 
 
-class ModelMetadataError(ValueError):
+class ModelMetadataError(MapliteError, ValueError):
     """The ONNX file's metadata does not match the runtime configuration."""
 
 

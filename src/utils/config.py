@@ -14,10 +14,12 @@ import typing
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
+from src.utils.errors import MapliteError
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(MapliteError, ValueError):
     """A config mapping that does not fit its dataclass: names where, the key and what is accepted."""
 
 

@@ -26,6 +26,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from src.utils.errors import MapliteError
+
 FORMAT = "maplite-bev"
 VERSION = 1
 CHANNELS = ("intensity", "height", "red", "green", "blue", "sdt")
@@ -37,7 +39,7 @@ MANIFEST = "manifest.json"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
-class BevFormatError(ValueError):
+class BevFormatError(MapliteError, ValueError):
     """A BEV dataset file that does not follow the format above; names the file, field and expected form."""
 
 

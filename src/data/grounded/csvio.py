@@ -14,8 +14,6 @@ Floats are written with ``repr`` (shortest round-trip form), so write -> read is
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -23,33 +21,11 @@ import numpy as np
 
 from src.data.grounded import layout
 from src.data.grounded.errors import GroundedFormatError
+from src.utils.atomic import atomic_write_bytes  # noqa: F401  (re-exported: the GROUNDED writers' one atomic write)
 
 FRAME_VALUES = layout.NUM_CHANNELS * layout.NUM_DEPTH_BINS
 FRAME_FORM = (f"{layout.NUM_CHANNELS} lines x {layout.NUM_DEPTH_BINS} comma-separated integers in [-128, 127] "
               f"(or {layout.NUM_DEPTH_BINS} x {layout.NUM_CHANNELS})")
-
-
-# ---- atomic files ------------------------------------------------------------------------------
-def atomic_write_bytes(path: Path | str, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same directory and ``os.replace``.
-
-    Readers see either the old file or the complete new one, never a partial one.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 # ---- Table -------------------------------------------------------------------------------------

@@ -8,8 +8,11 @@ can still catch it, and it carries the file, the line and/or field, and the expe
 
 from __future__ import annotations
 
+from src.utils.errors import MapliteError
 
-class GroundedFormatError(ValueError):
+
+
+class GroundedFormatError(MapliteError, ValueError):
     """A GROUNDED file does not have the documented form.
 
     Attributes:

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from src.utils.errors import MapliteError
 
-class LidarFormatError(ValueError):
+
+class LidarFormatError(MapliteError, ValueError):
     """A lidar scan or label file that cannot be read as documented."""
 
 

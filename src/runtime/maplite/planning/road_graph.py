@@ -33,9 +33,10 @@ import numpy as np
 
 from src.geometry.polyline import arc_length, point_at, project_on_segments
 from src.maps.sd_map import SDMap, resample_polyline
+from src.utils.errors import MapliteError
 
 
-class RouteError(RuntimeError):
+class RouteError(MapliteError, RuntimeError):
     """No route: the goal is off the road graph or unreachable from the start."""
 
 

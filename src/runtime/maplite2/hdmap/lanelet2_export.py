@@ -58,6 +58,7 @@ from src.geometry.polyline import rot90, unit
 from src.geometry.utm import utm_epsg, utm_to_lonlat
 from src.runtime.maplite2.hdmap.model import TYPES, HDMapModel, HDModelError
 from src.runtime.maplite2.hdmap.render import render
+from src.utils.errors import MapliteError
 
 STRAIGHT_DEG = 30.0                    # ours: heading change below which a connector is "straight"
 BEZIER_HANDLE = 0.4                    # ours: Bezier handle length / chord (0.39 ~ a quarter circle)
@@ -68,7 +69,7 @@ UNIT_EPS = 1e-9                        # ours: a direction shorter than this is 
 LANELET_TAGS = {"type": "lanelet", "subtype": "road", "location": "urban", "one_way": "yes"}
 
 
-class Lanelet2ExportError(ValueError):
+class Lanelet2ExportError(MapliteError, ValueError):
     """An export that cannot be written: names the parameter, file or field and the expected form."""
 
 

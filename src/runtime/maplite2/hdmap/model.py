@@ -59,6 +59,7 @@ import numpy as np
 from src.geometry import se2
 from src.geometry.polyline import PolylineFrame, rot90, unit
 from src.maps.sd_map import SDMap
+from src.utils.errors import MapliteError
 
 KNOT_DIST_M = 5.0          # ours: thesis 4.3.1 names knot_dist without a value
 TANGENT_HALF_M = 1.0       # ours: half window of the knot tangent (smooths OSM vertices)
@@ -78,7 +79,7 @@ TYPE_UNIT = {"rb": "m", "lb": "m", "line": "m", "port_d": "m", "port_a": "rad", 
              "corner": "1"}
 
 
-class HDModelError(ValueError):
+class HDModelError(MapliteError, ValueError):
     """Bad input to the HD map model: names the edge / node / field and the expected form."""
 
 

@@ -41,13 +41,14 @@ from pathlib import Path
 import numpy as np
 
 from src.runtime.maplite2.hdmap.model import CORNER, KNOT_TYPES, PORT_TYPES, TYPES, HDMapModel
+from src.utils.errors import MapliteError
 from src.utils.json_files import check_header, read_json_file
 
 FORMAT, VERSION = "maplite_hdmap_posterior", 1
 COORD_DECIMALS = 3          # ours: mm; geometry keys of the same SD map agree far below this
 
 
-class PosteriorFormatError(ValueError):
+class PosteriorFormatError(MapliteError, ValueError):
     """A posterior file that cannot be used: names the file, the field and the expected form."""
 
 

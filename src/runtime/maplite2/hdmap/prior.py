@@ -68,6 +68,7 @@ from src.runtime.maplite2.hdmap.model import (
     check_corner_round,
     lane_count_known,
 )
+from src.utils.errors import MapliteError
 from src.utils.json_files import check_header, read_json_file
 
 FORMAT, VERSION = "maplite_prior", 1
@@ -81,7 +82,7 @@ OPTIONAL_TYPES = {"corner"}  # ours: a prior may lack them (the model's global c
 CORNER_FEATURE_GAIN = 0.1    # ours: the corner angle is used when it cuts the mean squared residual by this share
 
 
-class PriorFormatError(ValueError):
+class PriorFormatError(MapliteError, ValueError):
     """A prior file that cannot be used: names the file, the field and the expected form."""
 
 
