@@ -49,7 +49,7 @@ from src.maps.hd_raster import LabelRasterizer  # noqa: E402
 from src.evaluation.metrics.hdmap import SequenceScorer  # noqa: E402
 from src.runtime.maplite2.bev.grid import BevGridSpec  # noqa: E402
 from src.runtime.maplite2.bev.sdt import sd_distance_channel  # noqa: E402
-from src.evaluation.hdmap import _segmenter, evaluate_sequence, load_params, raw_osm_rings  # noqa: E402
+from src.evaluation.hdmap import bev_segmenter, evaluate_sequence, load_params, raw_osm_rings  # noqa: E402
 from src.runtime.maplite2.hdmap.prior import MapLitePrior  # noqa: E402
 from src.tasks.requirements import BEV_SEGMENTER, ensure_checkpoint, ensure_prior  # noqa: E402
 
@@ -148,7 +148,7 @@ def main() -> None:
         runs_dir = ROOT / "logs" / "train" / "runs"             # benchmark=hdmap's runs_dir
         ckpt = ensure_checkpoint(BEV_SEGMENTER, runs_dir / BEV_SEGMENTER, [f"data.root={args.data_root}"])
         seg = SimpleNamespace(checkpoint=str(ckpt), runs_dir=str(runs_dir), threads=1)
-        segmenter, _ = _segmenter(seg, dataset.resolution_m)
+        segmenter, _ = bev_segmenter(seg, dataset.resolution_m)
     labellers = {n: LabelRasterizer(c.hd) for n, c in contexts.items()}
     out = {"perturb_m": [], "draws": args.draws, "draw_seed_step": DRAW_SEED_STEP, "maps": sorted(contexts),
            "sequences": len(seqs), "rows": {}}

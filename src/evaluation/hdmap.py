@@ -295,7 +295,7 @@ def summarise_bound(results: list[dict]) -> dict:
 
 
 # ---------------------------------------------------------------- setup
-def _segmenter(b: HDMapBenchmarkParams, resolution: float):
+def bev_segmenter(b: HDMapBenchmarkParams, resolution: float):
     """The ONNX runtime segmenter of the trained BEV DeepLabv3 (``checkpoint``), as benchmark=bev_segmentation."""
     from src.evaluation.bev_segmentation import segmenter_checkpoint
     from src.learning.bev_segmentation.module import BevSegmentationModule
@@ -335,7 +335,7 @@ def _run(b: HDMapBenchmarkParams) -> dict:
         raise ValueError(f"{b.prior}: fitted on {leak}, which this benchmark evaluates; expected val / heldout "
                          "maps the prior never saw (provenance.train_maps)")
     params = load_params(b) if {"maplite2", "oracle"} & set(rows) else None
-    segmenter, ckpt = _segmenter(b, dataset.resolution_m) if "maplite2" in rows else (None, None)
+    segmenter, ckpt = bev_segmenter(b, dataset.resolution_m) if "maplite2" in rows else (None, None)
     labellers = {n: LabelRasterizer(c.hd) for n, c in contexts.items()}
     results, figures = [], []
     for seq in seqs:
