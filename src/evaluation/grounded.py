@@ -8,7 +8,12 @@ come from ``estimator``:
 - ``lgpr_gps``: the LGPR unit's own GPS fix per frame (lgpr/frames.csv), the coarse-pose baseline
   every localizer must beat;
 - ``files``: ``{estimates_dir}/run_XXXX.csv`` with header ``timestamp,x,y,yaw`` (UTM m, rad)
-  written by any localizer, e.g. ours or a user's.
+  written by any localizer, e.g. ours or a user's (``src.runtime.lgpr.correlation.write_estimates_csv``).
+  ``read_estimates_csv`` refuses, with ``GroundedFormatError`` naming the file, line and column,
+  a file cut mid-row (every row, the last included, must end in a newline: a file cut exactly
+  at a row boundary cannot be told from a shorter one, which is why the writer is atomic), a
+  ragged or non-numeric row, NaN / inf values, coordinates beyond ``MAX_ABS_COORDINATE_M`` and
+  timestamps that do not increase.
 
 Writes a JSON with per-run and per-target-weather pooled metrics to ``output`` and prints a table.
 The dataset at ``dataset`` (``data.root``) is read as it is; the evaluate task generates the
@@ -28,12 +33,15 @@ from rich.table import Table as RichTable
 
 from src.data.grounded.challenges import localization_in_weather_pairs, multilane_mapping_pairs
 from src.data.grounded.csvio import read_table
+from src.data.grounded.errors import GroundedFormatError
 from src.data.grounded.layout import LGPR_GPS_COLUMNS
 from src.data.grounded.reader import GroundedDataset
 from src.evaluation.metrics import grounded as benchmarks
 from src.utils.paths import display_path
 
 ESTIMATE_COLUMNS = ("timestamp", "x", "y", "yaw")
+ESTIMATE_FORM = "CSV rows 'timestamp,x,y,yaw' (s, UTM m, rad) under that header, each row ending in a newline"
+MAX_ABS_COORDINATE_M = 1e8  # ours: beyond any UTM or local map coordinate (the earth is 4e7 m round)
 ESTIMATORS = ("lgpr_gps", "files")
 console = Console()
 
@@ -63,9 +71,49 @@ def load_estimates(estimator: str, estimates_dir: str | None, run, lever: np.nda
     if estimator == "files":
         if not estimates_dir:
             raise ValueError("benchmark.estimates_dir: not set; estimator=files reads run_XXXX.csv files from it")
-        table = read_table(Path(estimates_dir) / f"{run.info.dirname}.csv", ESTIMATE_COLUMNS)
-        return table["timestamp"], np.stack([table[c] for c in ESTIMATE_COLUMNS[1:]], axis=1)
+        return read_estimates_csv(Path(estimates_dir) / f"{run.info.dirname}.csv")
     raise ValueError(f"benchmark.estimator: {estimator!r}, expected one of {list(ESTIMATORS)}")
+
+
+def read_estimates_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(timestamps (N,), (N, 3) x, y, yaw) of an estimates file; a broken file raises
+    GroundedFormatError naming the file, the line and the column (module docstring)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            size = fh.seek(0, 2)
+            if size:
+                fh.seek(size - 1)
+                last = fh.read(1)
+    except FileNotFoundError:
+        raise GroundedFormatError(path, "file is missing", expected=ESTIMATE_FORM) from None
+    except IsADirectoryError:
+        raise GroundedFormatError(path, "is a directory", expected=ESTIMATE_FORM) from None
+    except OSError as err:
+        raise GroundedFormatError(path, f"cannot be read ({err.strerror or err})", expected=ESTIMATE_FORM) from None
+    if size and last != b"\n":
+        with open(path, "rb") as fh:
+            n_lines = fh.read().count(b"\n") + 1
+        raise GroundedFormatError(path, "the last row does not end in a newline: the file was cut mid-row "
+                                  "(a writer killed mid-write?)", line=n_lines, expected=ESTIMATE_FORM)
+    table = read_table(path, ESTIMATE_COLUMNS)
+    if len(table) == 0:
+        raise GroundedFormatError(path, "no estimate rows", expected=ESTIMATE_FORM)
+    a = table.array[:, :len(ESTIMATE_COLUMNS)]
+    limit = np.array([np.inf, MAX_ABS_COORDINATE_M, MAX_ABS_COORDINATE_M, np.inf])
+    bad = ~np.isfinite(a) | (np.abs(a) > limit)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        raise GroundedFormatError(path, f"value {a[i, j]!r}", line=table.line0 + i, field=ESTIMATE_COLUMNS[j],
+                                  expected="finite numbers" + (f" within +-{MAX_ABS_COORDINATE_M:g} m" if j in (1, 2) else "")
+                                  + " (leave rows without a fix out: write_estimates_csv(only_fixes=True))")
+    t = a[:, 0]
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise GroundedFormatError(path, f"timestamp {t[i]!r} after {t[i - 1]!r}", line=table.line0 + i,
+                                  field="timestamp", expected="strictly increasing timestamps")
+    return t.copy(), a[:, 1:].copy()
 
 
 def localization_in_weather(*, name: str, dataset: str, estimator: str, estimates_dir: str | None,

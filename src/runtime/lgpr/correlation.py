@@ -23,6 +23,13 @@ precomputed neighbour inner products (``LgprMap.predicted_energy``). ``correlati
 
 ``localize_run`` runs the localizer causally along a whole target run against a map run (the
 evaluation of thesis 6.3.1: each estimate uses only sweeps up to its time).
+
+Faults (ARCHITECTURE.md "Errors and safety"): a live sweep with NaN or inf (or values beyond
+``src.runtime.lgpr.map.MAX_ABS_VALUE``) is "no fix" with that reason; a map with them is refused
+when the ``LgprMap`` is built. A search level whose region, swarm or lattice is absurd (a 1e9 m
+region, a lattice of more than ``MAX_LATTICE_POINTS``) is refused when the config is built
+(``ConfigError``), before any allocation. ``write_estimates_csv`` writes atomically
+(``src.utils.atomic``): a reader sees the old file or the whole new one.
 """
 
 from __future__ import annotations
@@ -33,11 +40,17 @@ import numpy as np
 
 from src.geometry.angles import wrap_to_pi
 from src.runtime.lgpr.fusion import Odometry
-from src.runtime.lgpr.map import LgprMap
+from src.runtime.lgpr.map import MAX_ABS_VALUE, LgprMap
 from src.runtime.lgpr.tracking import NO_FIX, OK, Fix, Tracker, TrackerConfig
+from src.utils.atomic import atomic_open
 from src.utils.config import ConfigError, from_mapping
 
 CONFIG_FILE = "configs/estimator/lgpr_correlation.yaml"
+# ours: hard limits of one search level, far beyond any configured one (the widest is +-2 m, 16 x 5)
+MAX_REGION_M = 50.0
+MAX_PARTICLES = 10_000
+MAX_ITERATIONS = 1_000
+MAX_LATTICE_POINTS = 1_000_000
 
 
 def correlation(a, b, mask=None) -> float:
@@ -66,6 +79,30 @@ class SearchLevel:
     min_correlation: float = 0.4  # a fix from this level needs at least this r (wider: more chances of a false peak)
     lattice_step_m: float = 0.0  # > 0: the swarm starts from the best points of an (along, lateral) lattice
     min_overlap: int = 0  # > 0: this level's own overlap floor (fewer channels: noisier r, more false peaks)
+
+    def __post_init__(self):
+        def number(name, lo, hi, lo_open=False):
+            v = getattr(self, name)
+            if (isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v)
+                    or v < lo or (lo_open and v == lo) or v > hi):
+                raise ConfigError(f"search level {self.name!r}: {name}={v!r}; expected a number in "
+                                  f"{'(' if lo_open else '['}{lo:g}, {hi:g}]")
+        for name in ("along_m", "lateral_m"):
+            number(name, 0.0, MAX_REGION_M, lo_open=True)
+        for name in ("yaw_rad", "roll_rad", "pitch_rad"):
+            number(name, 0.0, np.pi)
+        for name in ("accept", "min_correlation"):  # r is in [-1, 1]; above 1: never reached
+            number(name, -1.0, 2.0)
+        number("lattice_step_m", 0.0, MAX_REGION_M)
+        for name, lo, hi in (("particles", 1, MAX_PARTICLES), ("iterations", 0, MAX_ITERATIONS), ("min_overlap", 0, 1000)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise ConfigError(f"search level {self.name!r}: {name}={v!r}; expected an integer in [{lo}, {hi}]")
+        if self.lattice_step_m > 0:
+            points = (2 * self.along_m / self.lattice_step_m + 1) * (2 * self.lateral_m / self.lattice_step_m + 1)
+            if points > MAX_LATTICE_POINTS:
+                raise ConfigError(f"search level {self.name!r}: lattice_step_m={self.lattice_step_m} over +-{self.along_m} "
+                                  f"x +-{self.lateral_m} m is {points:.3g} points; expected at most {MAX_LATTICE_POINTS}")
 
 
 @dataclass(frozen=True)
@@ -101,7 +138,7 @@ class CorrelationConfig:
                         lv[k.replace("_deg", "_rad")] = float(np.radians(lv.pop(k)))
                 levels.append(from_mapping(SearchLevel, lv, f"{where}: levels[{n}]"))
             if not levels:
-                raise ValueError(f"{where}: levels is empty; expected at least one search level")
+                raise ConfigError(f"{where}: levels is empty; expected at least one search level")
             d["levels"] = tuple(levels)
         return from_mapping(cls, d, where)
 
@@ -177,6 +214,12 @@ class CorrelationLocalizer:
         prior = np.asarray(prior, dtype=np.float64).ravel()
         if prior.size not in (3, 5) or not np.all(np.isfinite(prior)):
             return self._no_fix(prior, "prior must be 3 or 5 finite values (x, y, yaw[, roll, pitch])")
+        if not np.issubdtype(frame.dtype, np.number) or np.issubdtype(frame.dtype, np.complexfloating):
+            return self._no_fix(prior, f"frame dtype {frame.dtype}, expected int8 GMR or real-valued counts")
+        if np.issubdtype(frame.dtype, np.floating) and not (np.abs(frame) <= MAX_ABS_VALUE).all():
+            n_bad = int((~np.isfinite(frame)).sum())
+            return self._no_fix(prior, f"frame has {n_bad} NaN or inf values" if n_bad else
+                                f"frame has values beyond +-{MAX_ABS_VALUE:g}")
         if not np.any(frame):
             return self._no_fix(prior, "empty frame (all zeros)")
         x0, y0, yaw0 = prior[:3]
@@ -206,7 +249,9 @@ class CorrelationLocalizer:
         r, q, u, lv = valid or best
         # the reason is judged on the search result itself, before the yaw polish moves r and u
         status, reason = OK, ""
-        if u < self.cfg.min_overlap:
+        if not np.isfinite(r):
+            status, reason = NO_FIX, f"correlation {r} is not finite"
+        elif u < self.cfg.min_overlap:
             status, reason = NO_FIX, f"overlap u={u} < min_overlap={self.cfg.min_overlap}"
         elif valid is None:
             floor = max(self.cfg.min_overlap, lv.min_overlap)
@@ -230,10 +275,10 @@ class CorrelationLocalizer:
         by_name = {lv.name: lv for lv in self.cfg.levels}
         unknown = [lv for lv in levels if not isinstance(lv, SearchLevel) and lv not in by_name]
         if unknown:
-            raise ValueError(f"levels: unknown level(s) {unknown}; configured {sorted(by_name)}")
+            raise ConfigError(f"levels: unknown level(s) {unknown}; configured {sorted(by_name)}")
         out = [lv if isinstance(lv, SearchLevel) else by_name[lv] for lv in levels]
         if not out:
-            raise ValueError("levels: empty; expected at least one search level")
+            raise ConfigError("levels: empty; expected at least one search level")
         return out
 
     def _no_fix(self, prior, reason: str) -> Fix:
@@ -398,7 +443,12 @@ def localize_run(map_run, target_run, cfg=None, odometry: Odometry | None = None
 
 
 def write_estimates_csv(estimates: dict, path, only_fixes: bool = False) -> None:
-    """Write ``timestamp,x,y,yaw`` (the format ``evaluate.py benchmark.estimator=files`` reads)."""
+    """Write ``timestamp,x,y,yaw`` (the format ``evaluate.py benchmark.estimator=files`` reads).
+
+    Atomic (``src.utils.atomic``): killed mid-write, the path holds the old file or none, never
+    a prefix of the rows. Every row ends in a newline, which the reader
+    (``src.evaluation.grounded.read_estimates_csv``) checks to find a file cut mid-row."""
     keep = estimates["ok"].astype(bool) if only_fixes else np.ones(len(estimates["timestamp"]), dtype=bool)
     data = np.column_stack([estimates[k][keep].astype(np.float64) for k in ("timestamp", "x", "y", "yaw")])
-    np.savetxt(path, data, delimiter=",", header="timestamp,x,y,yaw", comments="", fmt="%.6f")
+    with atomic_open(path, "w", newline="\n") as fh:
+        np.savetxt(fh, data, delimiter=",", header="timestamp,x,y,yaw", comments="", fmt="%.6f")

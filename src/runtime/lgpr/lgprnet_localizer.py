@@ -7,8 +7,17 @@ target frame and a coarse vehicle pose (GPS or the previous estimate, 5.6.1) it 
 window of N_W map frames around the coarse pose, runs the network and decodes the
 window-relative output into a world pose of the vehicle (rear axle), with the in-window
 probability. Bad input (wrong frame shape, non-finite values, a coarse pose off the map or a
-window past its end) and a low in-window probability give a ``Fix`` with ``ok=False`` and the
-reason: "no fix", never a wrong pose and never an exception.
+window past its end, a search region beyond ``max_search_m``), a low in-window probability and a
+failed inference (non-finite or misshapen model output, an onnxruntime error) give a ``Fix``
+with ``ok=False`` and the reason: "no fix", never a wrong pose and never an exception.
+
+At load (ARCHITECTURE.md "Errors and safety") the graph itself is checked against how
+``localize`` calls it, not only the metadata: one float32 input [N, N_F, 11, 369] whose batch
+axis is dynamic (acquisition and phases run several windows as one batch) and whose frame count
+is the geometry's N_F; outputs ``pose`` [N, 3] and ``in_window`` [N] (or [N, 1]), read by name so
+that their order in the graph does not matter. A model that differs raises ``ModelMetadataError``
+naming the file, the tensor and the expected form. Map frames and poses must be finite
+(``MapTrack``: ``MapFormatError``).
 
 Acquisition (``search_m`` > 0, used whenever the prior is the unit's GPS): one window covers
 only +-length/2 along the track, less than the GPS error can be (``sensors.lgpr_gps_error_max_m``
@@ -49,6 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
+from src.maps.errors import MapFormatError
 from src.runtime.lgpr.fusion import Odometry
 from src.runtime.lgpr.tracking import NO_FIX, OK, Fix, Tracker, TrackerConfig
 from src.runtime.lgpr.windows import (
@@ -61,11 +71,14 @@ from src.runtime.lgpr.windows import (
     decode_poses,
     vehicle_to_array,
 )
-from src.runtime.onnx_model import OnnxModel
+from src.runtime.onnx_model import DYNAMIC, FLOAT, OnnxModel, TensorSpec
 from src.utils.config import ConfigError, from_mapping
 
 MODEL_NAME = "lgprnet"
 FORMAT_VERSION = 1
+# ours: the pose head ends in a sigmoid (labels in [0, 1], 5.6.2); a label farther than this from 0.5
+# is a broken model, not a pose (it would decode metres outside the window)
+POSE_LABEL_LIMIT = 1.0
 
 
 @dataclass(frozen=True)
@@ -77,10 +90,18 @@ class LGPRNetConfig:
     max_offset_m: float = 2.0  # coarse poses farther than this from the map track are "no fix"
     phases: int = 1  # windows per coarse window, moved by k / phases of the frame spacing (module docstring)
     threads: int = 1  # ONNX Runtime intra-op threads
+    # ours: the widest acquisition search a call may ask for (+-, along the track); the GPS error
+    # bound is 2 m (sensors.lgpr_gps_error_max_m). A wider search_m is "no fix" before any allocation
+    # (1e9 m would be 10^9 windows).
+    max_search_m: float = 20.0
 
     def __post_init__(self):
         if int(self.phases) != self.phases or self.phases < 1:
             raise ValueError(f"phases: {self.phases!r}, expected an integer >= 1")
+        for name in ("min_probability", "max_offset_m", "max_search_m"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name}: {v!r}, expected a finite number >= 0")
 
 
 @dataclass(frozen=True)
@@ -110,8 +131,18 @@ def expected_metadata(geom: WindowGeometry) -> dict:
             "rot_range_rad": geom.rot_range_rad, "normalisation": {"scale": geom.input_scale, "offset": 0.0}}
 
 
+def graph_form(geom: WindowGeometry) -> tuple[list[TensorSpec], list[TensorSpec]]:
+    """The inputs and outputs ``localize`` calls an LGPRNet graph with (module docstring)."""
+    outs = (FLOAT, "tensor(double)")
+    inputs = [TensorSpec(None, ((DYNAMIC, geom.n_frames, *FRAME_SHAPE),),
+                         use=f"a batch of windows of N_W={geom.n_window} map frames + the target, float32")]
+    outputs = [TensorSpec("pose", ((DYNAMIC, 3),), outs, "longitudinal, lateral, rotation per window"),
+               TensorSpec("in_window", ((DYNAMIC,), (DYNAMIC, 1)), outs, "in-window probability per window")]
+    return inputs, outputs
+
+
 def _no_fix(reason: str, probability: float = 0.0) -> Fix:
-    return Fix(status=NO_FIX, reason=reason, probability=float(probability))
+    return Fix(status=NO_FIX, reason=reason, probability=float(probability) if np.isfinite(probability) else 0.0)
 
 
 class LGPRNetLocalizer:
@@ -132,10 +163,12 @@ class LGPRNetLocalizer:
         self.cfg = cfg = from_mapping(LGPRNetConfig, {**asdict(base), **overrides}, "LGPRNetLocalizer")
         self.phases = int(cfg.phases)
         self.geom = geometry or WindowGeometry()
-        self.model = OnnxModel(model_path, expected=expected_metadata(self.geom), threads=cfg.threads)
+        inputs, outputs = graph_form(self.geom)
+        self.model = OnnxModel(model_path, expected=expected_metadata(self.geom), threads=cfg.threads,
+                               inputs=inputs, outputs=outputs)
         self.track = MapTrack(map_frames, vehicle_to_array(map_poses, array_offset_m))
         if self.track.length < self.geom.length_m:
-            raise ValueError(f"map: {self.track.length:.2f} m long, shorter than one {self.geom.length_m} m window")
+            raise MapFormatError(f"map: {self.track.length:.2f} m long, shorter than one {self.geom.length_m} m window")
         self.min_probability, self.max_offset_m, self.array_offset_m = cfg.min_probability, cfg.max_offset_m, array_offset_m
         self._x = np.empty((1, self.geom.n_frames, *FRAME_SHAPE), dtype=np.float32)
 
@@ -162,7 +195,13 @@ class LGPRNetLocalizer:
         half = 0.5 * self.geom.length_m
         if not -half <= s[0] <= self.track.length + half:
             return None, f"coarse pose {s[0]:.1f} m along a {self.track.length:.1f} m map: past the end of the map"
-        n = int(np.ceil(max(float(search_m), 0.0) / half))
+        try:
+            search_m = float(search_m)
+        except (TypeError, ValueError):
+            return None, f"search_m {search_m!r} is not a number"
+        if not np.isfinite(search_m) or search_m > self.cfg.max_search_m:
+            return None, f"search_m {search_m:g} m beyond max_search_m {self.cfg.max_search_m:g} m (LGPRNetConfig)"
+        n = int(np.ceil(max(search_m, 0.0) / half))
         offsets = np.linspace(-n, n, 2 * n + 1) * min(half, float(search_m) / max(n, 1))
         if self.phases > 1:  # phase k of p moves the frames k/p of a spacing (k > p/2: backwards)
             k = np.arange(self.phases)
@@ -177,8 +216,15 @@ class LGPRNetLocalizer:
         return idx[valid], ""
 
     def localize(self, target_frame: np.ndarray, coarse_pose, search_m: float = 0.0) -> Fix:
-        """Vehicle pose of one target frame given a coarse vehicle pose; "no fix" on bad input.
+        """Vehicle pose of one target frame given a coarse vehicle pose; "no fix" on bad input or a
+        failed inference, never an exception (module doc).
         ``search_m`` > 0: acquisition over windows within +-search_m along the track (module doc)."""
+        try:
+            return self._localize(target_frame, coarse_pose, search_m)
+        except Exception as exc:  # noqa: BLE001 - the control loop gets a reason, never an exception
+            return _no_fix(f"localization failed: {type(exc).__name__}: {exc}")
+
+    def _localize(self, target_frame, coarse_pose, search_m) -> Fix:
         frame = np.asarray(target_frame)
         if frame.shape != FRAME_SHAPE:
             return _no_fix(f"target frame shape {frame.shape}, expected {FRAME_SHAPE}")
@@ -189,10 +235,18 @@ class LGPRNetLocalizer:
             return _no_fix(reason)
         x = self._x if len(idx) == 1 else np.empty((len(idx), *self._x.shape[1:]), dtype=np.float32)
         build_inputs(self.track, idx, np.broadcast_to(frame, (len(idx), *FRAME_SHAPE)), self.geom, out=x)
-        pose, prob = self.model(x)
-        prob = np.ravel(prob)
+        out = self.model(x)
+        if len(out) != 2:
+            return _no_fix(f"model returned {len(out)} outputs, expected (pose, in_window)")
+        pose, prob = np.asarray(out[0]), np.ravel(out[1])
+        if pose.shape != (len(idx), 3) or prob.shape != (len(idx),):
+            return _no_fix(f"model output shapes pose {pose.shape}, in_window {np.shape(out[1])} for "
+                           f"{len(idx)} windows; expected ({len(idx)}, 3) and ({len(idx)},)")
         if not np.isfinite(pose).all() or not np.isfinite(prob).all():
-            return _no_fix("model output not finite")
+            return _no_fix("model output not finite (failed inference)")
+        if (prob < 0).any() or (prob > 1).any() or np.abs(pose - 0.5).max() > POSE_LABEL_LIMIT:
+            return _no_fix(f"model output out of range: in-window probability in [{prob.min():.3g}, {prob.max():.3g}], "
+                           f"pose labels in [{pose.min():.3g}, {pose.max():.3g}]; expected [0, 1] (failed inference)")
         best = int(np.argmax(prob))
         p = float(prob[best])
         if p < self.min_probability:
@@ -221,6 +275,10 @@ def localize_run(localizer: LGPRNetLocalizer, packed_target_dir: str | Path,
 
     base = from_mapping(LGPRNetRunConfig, cfg, "lgprnet localize_run cfg")
     cfg = from_mapping(LGPRNetRunConfig, {**asdict(base), **overrides}, "lgprnet localize_run")
+    limit = localizer.cfg.max_search_m
+    if not isinstance(cfg.acquire_m, (int, float)) or not 0 <= cfg.acquire_m <= limit:
+        raise ConfigError(f"lgprnet localize_run: acquire_m {cfg.acquire_m!r}; expected a number in [0, {limit:g}] "
+                          "m (LGPRNetConfig.max_search_m)")
     run = open_packed(packed_target_dir)
     p = run.poses
     frames = run.frames("gmr")

@@ -19,6 +19,12 @@ beyond the outer channels) does not overlap the map; the number that do is the o
 
 ``TunnelLookup`` (steps 1-4 as indices and weights) is shared with the fast correlation path of
 ``src.runtime.lgpr.correlation`` so both read the same geometry.
+
+A map with NaN or inf in a sweep is refused at construction (``MapFormatError`` naming the first
+bad sweep), not masked: one NaN in a sweep makes every correlation against it NaN (the inner
+products of Eq. 5.1 sum over all bins), and a hole in the tunnel would silently shift the arc
+length of the sweeps after it. Sweeps beyond ``MAX_ABS_VALUE`` (their energies overflow float32)
+and non-finite poses are refused the same way.
 """
 
 from __future__ import annotations
@@ -28,7 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from src.maps.errors import MapFormatError
+
 EDGE_TOL = 1e-3  # channel units: a footprint on the outermost mapped channel still overlaps
+MAX_ABS_VALUE = 1e9  # ours: GMR sweeps are int8; beyond this the float32 energies (sum of squares) overflow
 
 
 @dataclass(frozen=True)
@@ -111,22 +120,36 @@ class LgprMap:
         g = self.geometry = geometry or ArrayGeometry()
         frames = np.asarray(frames)
         if frames.ndim != 3 or frames.shape[1:] != (g.n_channels, g.n_bins):
-            raise ValueError(f"map frames: shape {frames.shape}, expected (N, {g.n_channels}, {g.n_bins})")
-        x, y, yaw = (np.asarray(a, dtype=np.float64).ravel() for a in (x, y, yaw))
-        n = frames.shape[0]
-        roll = np.zeros(n) if roll is None else np.asarray(roll, dtype=np.float64).ravel()
-        pitch = np.zeros(n) if pitch is None else np.asarray(pitch, dtype=np.float64).ravel()
+            raise MapFormatError(f"map frames: shape {frames.shape}, expected (N, {g.n_channels}, {g.n_bins})")
+        if not np.issubdtype(frames.dtype, np.number) or np.issubdtype(frames.dtype, np.complexfloating):
+            raise MapFormatError(f"map frames: dtype {frames.dtype}, expected int8 GMR or real-valued sweeps")
+        if np.issubdtype(frames.dtype, np.floating):  # int8 (packed GMR) holds neither NaN nor overflow
+            bad = ~(np.abs(frames) <= MAX_ABS_VALUE).all(axis=(1, 2))  # NaN compares False
+            if bad.any():
+                first = int(np.flatnonzero(bad)[0])
+                raise MapFormatError(f"map frames: {int(bad.sum())} of {len(frames)} sweeps contain NaN, inf or "
+                                     f"values beyond +-{MAX_ABS_VALUE:g} (first: sweep {first}); expected finite "
+                                     "sweeps (a NaN sweep makes every correlation against it NaN)")
+        try:
+            x, y, yaw = (np.asarray(a, dtype=np.float64).ravel() for a in (x, y, yaw))
+            n = frames.shape[0]
+            roll = np.zeros(n) if roll is None else np.asarray(roll, dtype=np.float64).ravel()
+            pitch = np.zeros(n) if pitch is None else np.asarray(pitch, dtype=np.float64).ravel()
+        except (TypeError, ValueError) as err:
+            raise MapFormatError(f"map poses: not numeric ({err}); expected N values each of x, y, yaw[, roll, pitch]") from None
         for name, a in (("x", x), ("y", y), ("yaw", yaw), ("roll", roll), ("pitch", pitch)):
             if a.shape != (n,):
-                raise ValueError(f"map poses: {name} has {a.shape[0]} values for {n} frames")
+                raise MapFormatError(f"map poses: {name} has {a.shape[0]} values for {n} frames")
             if not np.all(np.isfinite(a)):
-                raise ValueError(f"map poses: {name} contains NaN or inf")
+                raise MapFormatError(f"map poses: {name} contains NaN or inf")
         if n < 2:
-            raise ValueError(f"map: {n} frame(s); a tunnel needs at least 2")
+            raise MapFormatError(f"map: {n} frame(s); a tunnel needs at least 2")
+        if not (isinstance(min_spacing_m, (int, float)) and np.isfinite(min_spacing_m) and min_spacing_m >= 0):
+            raise MapFormatError(f"map: min_spacing_m {min_spacing_m!r}; expected a finite number >= 0")
         cx, cy = g.array_centre(x, y, yaw)
         keep = _thin(cx, cy, min_spacing_m)
         if keep.size < 2:
-            raise ValueError("map: the array moved less than min_spacing_m over the whole run")
+            raise MapFormatError("map: the array moved less than min_spacing_m over the whole run")
         self.frames = np.ascontiguousarray(frames[keep], dtype=np.float32)
         self.x, self.y, self.yaw, self.roll, self.pitch = (a[keep] for a in (x, y, yaw, roll, pitch))
         self.source_index = keep
@@ -163,15 +186,18 @@ class LgprMap:
         if poses == "lgpr_gps":
             missing = [c for c in ("lgpr_utm_x", "lgpr_utm_y", "lgpr_yaw") if c not in p]
             if missing:
-                raise ValueError(f"{packed.out_dir}: packed poses lack {missing}; map poses='lgpr_gps' needs them")
+                raise MapFormatError(f"{packed.out_dir}: packed poses lack {missing}; map poses='lgpr_gps' needs them")
             vx, vy = g.vehicle_from_array(p["lgpr_utm_x"], p["lgpr_utm_y"], p["lgpr_yaw"])
             return cls(frames, vx, vy, p["lgpr_yaw"], None, None, g, min_spacing_m)
-        raise ValueError(f"map poses: {poses!r}, expected 'ground_truth' or 'lgpr_gps'")
+        raise MapFormatError(f"map poses: {poses!r}, expected 'ground_truth' or 'lgpr_gps'")
 
     # -- geometry --------------------------------------------------------------------------------
     def nearest(self, px, py) -> np.ndarray:
         """Index of the map sweep whose array centre is nearest to each point."""
-        return self._tree.query(np.stack([np.ravel(px), np.ravel(py)], axis=1))[1].reshape(np.shape(px))
+        i = self._tree.query(np.stack([np.ravel(px), np.ravel(py)], axis=1))[1]
+        # a point so far away (1e300) that its distance overflows has no neighbour (index N): the
+        # last sweep, whose distance then says how far off the map the point is
+        return np.minimum(i, len(self) - 1).reshape(np.shape(px))
 
     def project(self, px, py, j_ref):
         """Tunnel coordinates of world points: (j, t, l, inside_along).

@@ -16,6 +16,10 @@ length over ``length_m`` around a coarse pose (5.6.1). Labels relative to the wi
 
 Network input (5.6.2): (N_F = N_W + 1, N_C, N_D) float32, the N_W map frames then the target,
 each int8 frame times ``input_scale``.
+
+A ``MapTrack`` refuses (``MapFormatError``) frames of the wrong shape or dtype, float frames with
+NaN or inf, and non-finite poses; ``WindowGeometry`` refuses non-positive or non-finite constants
+(``ConfigError``).
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from src.geometry.angles import angle_diff, wrap_to_pi
+from src.maps.errors import MapFormatError
+from src.utils.config import ConfigError
 
 #: LGPR array width in metres (5.4.1; synthetic radar ``array_width_m``).
 ARRAY_WIDTH_M = 1.52
@@ -43,6 +49,14 @@ class WindowGeometry:
     array_width_m: float = ARRAY_WIDTH_M
     rot_range_rad: float = 0.05  # ours: rotation label 0..1 spans +-rot_range (the dataset's yaw spread, 5.6.2)
     input_scale: float = 1.0 / 32.0
+
+    def __post_init__(self):
+        if isinstance(self.n_window, bool) or int(self.n_window) != self.n_window or self.n_window < 2:
+            raise ConfigError(f"WindowGeometry n_window: {self.n_window!r}, expected an integer >= 2")
+        for name in ("length_m", "array_width_m", "rot_range_rad", "input_scale"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                raise ConfigError(f"WindowGeometry {name}: {v!r}, expected a finite number > 0")
 
     @property
     def n_frames(self) -> int:
@@ -66,13 +80,25 @@ class MapTrack:
     """The arc-length parametrised array track of a map run (frames + array poses)."""
 
     def __init__(self, frames: np.ndarray, array_poses: np.ndarray):
-        array_poses = np.asarray(array_poses, dtype=float)
+        try:
+            array_poses = np.asarray(array_poses, dtype=float)
+        except (TypeError, ValueError):
+            raise MapFormatError(f"map poses: {type(array_poses).__name__}, expected (N, 3) finite (x, y, yaw)") from None
+        if not hasattr(frames, "ndim"):
+            frames = np.asarray(frames)
         if frames.ndim != 3 or frames.shape[1:] != FRAME_SHAPE:
-            raise ValueError(f"map frames: shape {frames.shape}, expected (N, 11, 369)")
+            raise MapFormatError(f"map frames: shape {frames.shape}, expected (N, 11, 369)")
+        if not np.issubdtype(frames.dtype, np.number) or np.issubdtype(frames.dtype, np.complexfloating):
+            raise MapFormatError(f"map frames: dtype {frames.dtype}, expected int8 GMR or float counts")
+        if np.issubdtype(frames.dtype, np.floating):  # int8 (packed GMR) cannot hold NaN
+            bad = ~np.isfinite(frames).all(axis=(1, 2))
+            if bad.any():
+                raise MapFormatError(f"map frames: {int(bad.sum())} of {len(frames)} frames contain NaN or inf "
+                                     f"(first: frame {int(np.flatnonzero(bad)[0])}); expected finite values")
         if array_poses.shape != (len(frames), 3) or not np.isfinite(array_poses).all():
-            raise ValueError(f"map poses: shape {array_poses.shape}, expected ({len(frames)}, 3) finite (x, y, yaw)")
+            raise MapFormatError(f"map poses: shape {array_poses.shape}, expected ({len(frames)}, 3) finite (x, y, yaw)")
         if len(frames) < 2:
-            raise ValueError("map: fewer than 2 frames")
+            raise MapFormatError("map: fewer than 2 frames")
         self.frames = frames
         self.poses = array_poses
         step = np.hypot(np.diff(array_poses[:, 0]), np.diff(array_poses[:, 1]))
@@ -88,6 +114,7 @@ class MapTrack:
         """Arc length, signed lateral offset (left +) and nearest index of points (M, 2) on the track."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         _, i = self._tree.query(xy)
+        i = np.minimum(i, len(self.s) - 1)  # no neighbour (index N) when the distance overflows (1e300)
         yaw = self.poses[i, 2]
         dx, dy = xy[:, 0] - self.poses[i, 0], xy[:, 1] - self.poses[i, 1]
         c, s_ = np.cos(yaw), np.sin(yaw)

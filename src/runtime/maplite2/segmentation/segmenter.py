@@ -10,8 +10,14 @@ overlapping windows averaged when larger; a dynamic-size graph takes the frame a
 returns labels (H, W) uint8 with 255 where the frame had no sensor data (``no_data``) and the
 class probabilities (4, H, W). Labels are the arg-max, or with ``class_log_bias`` the arg-max of
 log p + bias (``src.runtime.maplite2.segmentation.decision``: an operating point for balanced per-class accuracy).
-It never raises per frame: a wrong shape, an all-NaN frame or a failing session give ``ok=False``
-and the reason. Numpy + onnxruntime only.
+It never raises per frame: a wrong shape, an all-NaN frame, a failing session or a failed
+inference (model output NaN / inf or of the wrong shape: never "everything background") give
+``ok=False`` and the reason.
+
+At load (ARCHITECTURE.md "Errors and safety") ``norm_mean`` must be 6 finite numbers and
+``norm_std`` 6 finite numbers > 0, and the graph must take one float32 input [1 or N, 6, H, W]
+(H, W fixed and >= 1, or dynamic) and give probabilities [1 or N, 4, H, W]; otherwise
+``ModelMetadataError`` naming the file and the field or tensor. Numpy + onnxruntime only.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ import numpy as np
 
 from src.data.bev.frames import CHANNELS, CLASSES, IGNORE_INDEX, VERSION
 from src.runtime.maplite2.segmentation.decision import decide
-from src.runtime.onnx_model import OnnxModel
+from src.runtime.onnx_model import FLOAT, ModelMetadataError, OnnxModel, TensorSpec
+from src.utils.config import ConfigError
 
 ONNX_FORMAT = "maplite-bev-segmenter"
 SENSOR_CHANNELS = [i for i, c in enumerate(CHANNELS) if c != "sdt"]
@@ -69,21 +76,32 @@ class BevSegmenter:
                     "classes": list(classes)}
         if resolution_m is not None:
             expected["resolution_m"] = float(resolution_m)
-        self.model = OnnxModel(model_path, expected=expected, threads=threads)
-        meta = self.model.metadata
-        self.mean = np.asarray(meta["norm_mean"], np.float32)
-        self.std = np.asarray(meta["norm_std"], np.float32)
         self.n_channels, self.n_classes = len(channels), len(classes)
-        if self.mean.shape != (self.n_channels,) or self.std.shape != (self.n_channels,):
-            raise ValueError(f"{model_path}: metadata norm_mean/norm_std have {self.mean.shape}/{self.std.shape} "
-                             f"values, expected {self.n_channels}")
-        shape = self.model.session.get_inputs()[0].shape  # [batch, 6, H, W]; names/None for dynamic axes
-        self.window = tuple(d if isinstance(d, int) else None for d in shape[2:4])
-        self.resolution_m = float(meta.get("resolution_m", 0.0))
-        bias = np.zeros(self.n_classes) if class_log_bias is None else np.asarray(class_log_bias, np.float64)
-        if bias.shape != (self.n_classes,) or not np.isfinite(bias).all():
-            raise ValueError(f"class_log_bias {class_log_bias!r}; expected {self.n_classes} finite numbers "
-                             "(one log-prior shift per class, src.runtime.maplite2.segmentation.decision)")
+        self.model = m = OnnxModel(
+            model_path, expected=expected, threads=threads,
+            inputs=[TensorSpec(None, ((1, self.n_channels, None, None),), use="one normalised BEV frame, float32")],
+            outputs=[TensorSpec(None, ((1, self.n_classes, None, None),), (FLOAT, "tensor(double)"),
+                                "class probabilities per cell")])
+        # float32 as the datamodule normalises; a std that is finite in float64 but 0 in float32 is refused too
+        self.mean = m.metadata_array("norm_mean", self.n_channels).astype(np.float32)
+        self.std = m.metadata_array("norm_std", self.n_channels, positive=True).astype(np.float32)
+        if not (np.isfinite(self.mean).all() and (self.std > 0).all() and np.isfinite(1.0 / self.std).all()):
+            raise ModelMetadataError(f"{model_path}: metadata fields 'norm_mean'/'norm_std' are {self.mean.tolist()}/"
+                                     f"{self.std.tolist()}; expected float32-finite means and stds > 0")
+        self.window = tuple(m.input_shape()[2:4])  # [batch, 6, H, W]; None for dynamic axes
+        if any(w is not None and w < 1 for w in self.window):
+            raise ModelMetadataError(f"{model_path}: graph input window {self.window}; expected H, W >= 1 or dynamic")
+        self.resolution_m = m.metadata_number("resolution_m", 0.0)
+        if self.resolution_m < 0:
+            raise ModelMetadataError(f"{model_path}: metadata field 'resolution_m' is {self.resolution_m}; "
+                                     "expected metres per cell > 0")
+        try:
+            bias = np.zeros(self.n_classes) if class_log_bias is None else np.asarray(class_log_bias, np.float64)
+        except (TypeError, ValueError):
+            bias = None
+        if bias is None or bias.shape != (self.n_classes,) or not np.isfinite(bias).all():
+            raise ConfigError(f"class_log_bias {class_log_bias!r}; expected {self.n_classes} finite numbers "
+                              "(one log-prior shift per class, src.runtime.maplite2.segmentation.decision)")
         self.class_log_bias = bias
 
     def _run(self, x: np.ndarray) -> np.ndarray:
@@ -99,6 +117,9 @@ class BevSegmenter:
                 if (th, tw) != (wh, ww):  # frame smaller than the window: pad with 0 (= the channel mean)
                     tile = np.pad(tile, ((0, 0), (0, wh - th), (0, ww - tw)))
                 (out,) = self.model(tile[None])
+                if out.shape[:2] != (1, self.n_classes) or out.shape[2] < th or out.shape[3] < tw:
+                    raise _FailedInference(f"model output shape {out.shape} for a {tile.shape} window; expected "
+                                           f"(1, {self.n_classes}, {wh}, {ww})")
                 prob[:, r:r + th, c:c + tw] += out[0, :, :th, :tw]
                 hits[r:r + th, c:c + tw] += 1
         return prob / hits
@@ -114,10 +135,21 @@ class BevSegmenter:
                 return BevSegmentation(labels=np.full(bev.shape[1:], IGNORE_INDEX, np.uint8),
                                        valid=np.zeros(bev.shape[1:], bool), reason="no sensor data in the frame",
                                        runtime_s=time.perf_counter() - start)
-            prob = self._run(normalise(bev, self.mean, self.std))
+            try:
+                prob = self._run(normalise(bev, self.mean, self.std))
+            except _FailedInference as exc:
+                return BevSegmentation(reason=f"{exc} (failed inference)", runtime_s=time.perf_counter() - start)
+            bad = ~np.isfinite(prob).all(axis=0)
+            if bad.any():
+                return BevSegmentation(reason=f"model output not finite in {int(bad.sum())} of {bad.size} cells "
+                                              "(failed inference)", runtime_s=time.perf_counter() - start)
             labels = decide(prob, self.class_log_bias)
             labels[empty] = IGNORE_INDEX
             return BevSegmentation(labels, prob, ~empty, True, "", time.perf_counter() - start)
         except Exception as exc:  # noqa: BLE001 - the perception loop gets a reason, never an exception
             return BevSegmentation(reason=f"segmentation failed: {type(exc).__name__}: {exc}",
                                    runtime_s=time.perf_counter() - start)
+
+
+class _FailedInference(RuntimeError):
+    """The session ran but its output is not a probability map of the frame."""
