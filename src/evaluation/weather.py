@@ -106,7 +106,7 @@ def _geometry(b, onnx):
     """Window constants: ``benchmark.lgprnet_geometry`` (WindowGeometry fields), or, when null, those
     the trained model carries in its ONNX metadata (the localizer still checks model name/version)."""
     from src.runtime.lgpr.windows import WindowGeometry
-    from src.runtime.onnx_model import read_metadata
+    from src.runtime.onnx_model import ModelMetadataError, read_metadata
 
     if b.get("lgprnet_geometry"):
         return WindowGeometry(**OmegaConf.to_container(b.lgprnet_geometry, resolve=True))
@@ -114,7 +114,7 @@ def _geometry(b, onnx):
     need = ("window_frames", "window_length_m", "array_width_m", "rot_range_rad", "normalisation")
     missing = [k for k in need if k not in md]
     if missing:
-        raise ValueError(f"{onnx}: ONNX metadata lacks {missing}; set benchmark.lgprnet_geometry")
+        raise ModelMetadataError(f"{onnx}: ONNX metadata lacks {missing}; set benchmark.lgprnet_geometry")
     return WindowGeometry(n_window=int(md["window_frames"]), length_m=float(md["window_length_m"]),
                           array_width_m=float(md["array_width_m"]), rot_range_rad=float(md["rot_range_rad"]),
                           input_scale=float(md["normalisation"]["scale"]))

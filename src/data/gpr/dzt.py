@@ -36,6 +36,14 @@ unsigned 8/16-bit samples are centred on the midpoint of their range (2**(bits-1
 are already signed. The first ``header_words`` samples of each trace are not radar samples
 (in the fixture sample 0 counts traces and sample 1 carries mark flags): they are returned in
 ``scan_words`` and zeroed in ``traces``. The sample interval is ``rhf_range / rh_nsamp`` ns.
+
+Validation (ARCHITECTURE.md "Errors and safety"): every refusal is a ``DztFormatError`` (a
+project error and a ValueError) naming the file, the header field and the expected form. The
+header must be whole (1024 bytes), its tag, bits (8/16/32), sample and channel counts valid, its
+float fields finite and within the bounds below, and rh_data must put the traces after the
+header blocks (rh_data = 0 would read the header as trace 0). The data section must hold whole
+traces; a cut inside a trace is refused. The format has no trace count, so a file cut exactly on
+a trace boundary cannot be told from a shorter recording.
 """
 
 from __future__ import annotations
@@ -47,10 +55,38 @@ from pathlib import Path
 
 import numpy as np
 
+from src.utils.errors import MapliteError
+
 MIN_HEADER_SIZE = 1024
 #: rh_tag values accepted: the documented header tag, and tags seen in real files.
 KNOWN_TAGS = {0x00FF: "RADAN header", 0x0700: "SIR-3000 header (seen in the GPRPy example line)"}
 SUPPORTED_BITS = (8, 16, 32)
+MAX_CHANNELS = 64          # ours: GSSI systems record 1 to 16 channels
+MAX_WINDOW_NS = 100_000.0  # ours: 100 us (15 km in air); GSSI time windows end below 10,000 ns
+MAX_DIELECTRIC = 100.0     # ours: water, the highest ground dielectric, is 81
+MAX_DEPTH_M = 10_000.0     # ours
+
+
+class DztFormatError(MapliteError, ValueError):
+    """A DZT file does not have the documented form; names the file, the header field and the expected form."""
+
+    def __init__(self, file, problem: str, *, expected: str | None = None, field: str | None = None):
+        self.file = str(file)
+        self.problem = problem
+        self.expected = expected
+        self.field = field
+        super().__init__(f"{file}: {problem}" + (f"; expected {expected}" if expected else ""))
+
+    def __reduce__(self):
+        return (_rebuild, (self.file, self.problem, self.expected, self.field))
+
+
+def _rebuild(file, problem, expected, field):
+    return DztFormatError(file, problem, expected=expected, field=field)
+
+
+def _bad_field(path, field: str, value, expected: str) -> DztFormatError:
+    return DztFormatError(path, f"header field {field} is {value}", expected=expected, field=field)
 
 
 def _tag_ok(tag: int) -> bool:
@@ -112,27 +148,43 @@ class DztHeader:
 def parse_header(raw: bytes, path: Path | str = "<bytes>") -> DztHeader:
     """Parse and validate a DZT header; ``raw`` holds at least the first 1024 bytes of the file."""
     if len(raw) < MIN_HEADER_SIZE:
-        raise ValueError(f"{path}: file has {len(raw)} bytes; expected at least {MIN_HEADER_SIZE} (the DZT header)")
+        raise DztFormatError(path, f"file has {len(raw)} bytes", expected=f"at least {MIN_HEADER_SIZE} (the DZT header)")
     tag, rh_data, nsamp, bits = struct.unpack_from("<4H", raw, 0)
     if not _tag_ok(tag):
         expected = ", ".join(f"0x{t:04X}" for t in KNOWN_TAGS) + " or 0xFnFF"
-        raise ValueError(f"{path}: header field rh_tag is 0x{tag:04X}; expected {expected} (not a GSSI DZT file?)")
+        raise _bad_field(path, "rh_tag", f"0x{tag:04X}", f"{expected} (not a GSSI DZT file?)")
     if bits not in SUPPORTED_BITS:
-        raise ValueError(f"{path}: header field rh_bits is {bits}; expected one of {SUPPORTED_BITS}")
+        raise _bad_field(path, "rh_bits", bits, f"one of {SUPPORTED_BITS}")
     if nsamp < 1:
-        raise ValueError(f"{path}: header field rh_nsamp is {nsamp}; expected a positive number of samples per trace")
+        raise _bad_field(path, "rh_nsamp", nsamp, "a positive number of samples per trace")
     (zero,) = struct.unpack_from("<h", raw, 8)
     sps, spm, mpm, position, rng = struct.unpack_from("<5f", raw, 10)
     (npass,) = struct.unpack_from("<H", raw, 30)
     cdt, mdt = struct.unpack_from("<2I", raw, 32)
     (nchan,) = struct.unpack_from("<H", raw, 52)
     epsr, top, depth = struct.unpack_from("<3f", raw, 54)
-    if nchan < 1:
-        raise ValueError(f"{path}: header field rh_nchan is {nchan}; expected at least 1 channel")
-    if not (np.isfinite(rng) and rng > 0):
-        raise ValueError(f"{path}: header field rhf_range is {rng}; expected a positive time window in ns")
+    if not 1 <= nchan <= MAX_CHANNELS:
+        raise _bad_field(path, "rh_nchan", nchan, f"1 to {MAX_CHANNELS} channels")
+    if not (np.isfinite(rng) and 0 < rng <= MAX_WINDOW_NS):
+        raise _bad_field(path, "rhf_range", rng, f"a positive time window in ns, up to {MAX_WINDOW_NS:g}")
+    floats = (("rhf_sps", sps, 0.0, np.inf, "a finite non-negative scan rate (scans/s)"),
+              ("rhf_spm", spm, 0.0, np.inf, "a finite non-negative scans per metre (0: time-triggered)"),
+              ("rhf_mpm", mpm, -np.inf, np.inf, "a finite metres per mark"),
+              ("rhf_position", position, -MAX_WINDOW_NS, MAX_WINDOW_NS,
+               f"a finite time of the first sample in ns, within +-{MAX_WINDOW_NS:g}"),
+              ("rhf_epsr", epsr, 0.0, MAX_DIELECTRIC, f"a finite dielectric constant in [0, {MAX_DIELECTRIC:g}]"),
+              ("rhf_top", top, -MAX_DEPTH_M, MAX_DEPTH_M, f"a finite top position within +-{MAX_DEPTH_M:g} m"),
+              ("rhf_depth", depth, -MAX_DEPTH_M, MAX_DEPTH_M, f"a finite depth range within +-{MAX_DEPTH_M:g} m"))
+    for field, value, lo, hi, expected in floats:
+        if not (np.isfinite(value) and lo <= value <= hi):
+            raise _bad_field(path, field, value, expected)
     # rh_data < 1024 counts 1024-byte header blocks; otherwise every channel has its own block.
     offset = MIN_HEADER_SIZE * rh_data if rh_data < MIN_HEADER_SIZE else MIN_HEADER_SIZE * nchan
+    if offset < MIN_HEADER_SIZE * nchan:
+        raise _bad_field(path, "rh_data", rh_data,
+                         f"a data offset past the {nchan} header block(s) of {MIN_HEADER_SIZE} bytes "
+                         f"(rh_data >= rh_nchan={nchan} blocks, or >= {MIN_HEADER_SIZE}); "
+                         f"offset {offset} would read the header as trace data")
     return DztHeader(
         tag=tag, data_offset=offset, samples_per_trace=nsamp, bits_per_sample=bits, zero=zero,
         scans_per_second=float(sps), scans_per_metre=float(spm), metres_per_mark=float(mpm),
@@ -178,23 +230,38 @@ class DztLine:
 def read_dzt(path: Path | str, channel: int = 0, header_words: int = 2) -> DztLine:
     """Read one channel of a GSSI DZT file (see module docstring for the layout and conversion)."""
     path = Path(path)
-    raw = path.read_bytes()
+    form = "a GSSI DZT file (1024-byte header per channel, then whole traces)"
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DztFormatError(path, "file is missing", expected=form) from None
+    except IsADirectoryError:
+        raise DztFormatError(path, "is a directory, not a file", expected=form) from None
+    except OSError as e:
+        raise DztFormatError(path, f"cannot be read ({e.strerror or e})", expected=form) from None
     header = parse_header(raw[:MIN_HEADER_SIZE], path)
     if not 0 <= channel < header.n_channels:
         raise ValueError(f"{path}: channel {channel} requested; expected 0..{header.n_channels - 1} (rh_nchan)")
     if not 0 <= header_words < header.samples_per_trace:
         raise ValueError(f"header_words: {header_words}; expected 0..{header.samples_per_trace - 1}")
+    for k in range(1, header.n_channels):  # every channel has its own header block, tag first
+        (tag,) = struct.unpack_from("<H", raw, k * MIN_HEADER_SIZE) if len(raw) >= (k + 1) * MIN_HEADER_SIZE else (None,)
+        if tag is None or not _tag_ok(tag):
+            found = "absent" if tag is None else f"0x{tag:04X}"
+            raise DztFormatError(path, f"header block of channel {k} (byte {k * MIN_HEADER_SIZE}) has rh_tag {found}",
+                                 field="rh_nchan", expected=f"rh_nchan={header.n_channels} header blocks, each "
+                                 "starting with a DZT tag")
     data = len(raw) - header.data_offset
     scan_bytes = header.trace_bytes * header.n_channels
     if data <= 0:
-        raise ValueError(f"{path}: no trace data after the header (rh_data gives offset {header.data_offset}, "
-                         f"file has {len(raw)} bytes); expected at least one trace of {scan_bytes} bytes")
+        raise DztFormatError(path, f"no trace data after the header (rh_data gives offset {header.data_offset}, "
+                             f"file has {len(raw)} bytes)", field="rh_data",
+                             expected=f"at least one trace of {scan_bytes} bytes")
     if data % scan_bytes:
-        raise ValueError(
-            f"{path}: data section has {data} bytes, not a multiple of the trace size {scan_bytes} "
+        raise DztFormatError(
+            path, f"data section has {data} bytes, not a multiple of the trace size {scan_bytes} "
             f"(rh_nsamp={header.samples_per_trace} x rh_bits/8={header.bits_per_sample // 8} x "
-            f"rh_nchan={header.n_channels}); expected whole traces (truncated file?)"
-        )
+            f"rh_nchan={header.n_channels})", field="rh_nsamp", expected="whole traces (truncated file?)")
     bits = header.bits_per_sample
     dtype = {8: "<u1", 16: "<u2", 32: "<i4"}[bits]
     words = np.frombuffer(raw, dtype=dtype, offset=header.data_offset)

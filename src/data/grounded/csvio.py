@@ -10,6 +10,10 @@ Two jobs, both on the hot path of writing a synthetic dataset and packing a real
   re-scanned slowly only to name the offending line and column.
 
 Floats are written with ``repr`` (shortest round-trip form), so write -> read is exact.
+
+Every file is read through ``read_file_bytes`` / ``decode_text``: a missing file, a directory
+in its place, an unreadable file or bytes that are not UTF-8 raise GroundedFormatError naming the
+file (and line), never a bare OSError / UnicodeDecodeError (ARCHITECTURE.md "Errors and safety").
 """
 
 from __future__ import annotations
@@ -26,6 +30,38 @@ from src.utils.atomic import atomic_write_bytes  # noqa: F401  (re-exported: the
 FRAME_VALUES = layout.NUM_CHANNELS * layout.NUM_DEPTH_BINS
 FRAME_FORM = (f"{layout.NUM_CHANNELS} lines x {layout.NUM_DEPTH_BINS} comma-separated integers in [-128, 127] "
               f"(or {layout.NUM_DEPTH_BINS} x {layout.NUM_CHANNELS})")
+
+
+# ---- reading files ---------------------------------------------------------------------------
+def read_file_bytes(path: Path | str, expected: str, missing: str = "file is missing") -> bytes:
+    """The bytes of ``path``; a missing, unreadable or non-regular file is a GroundedFormatError."""
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise GroundedFormatError(path, missing, expected=expected) from None
+    except IsADirectoryError:
+        raise GroundedFormatError(path, "is a directory, not a file", expected=expected) from None
+    except PermissionError:
+        raise GroundedFormatError(path, "cannot be read (permission denied)", expected=expected) from None
+    except OSError as e:
+        raise GroundedFormatError(path, f"cannot be read ({e.strerror or e})", expected=expected) from None
+
+
+def decode_text(data: bytes, path, expected: str) -> str:
+    """UTF-8 text of ``data`` (a byte-order mark is dropped); other bytes are a GroundedFormatError
+    naming the line."""
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        raise GroundedFormatError(path, f"byte 0x{data[e.start]:02X} at offset {e.start} is not UTF-8 text",
+                                  line=line, expected=expected) from None
+
+
+def read_text_file(path: Path | str, expected: str, missing: str = "file is missing") -> str:
+    """``decode_text(read_file_bytes(path))``."""
+    return decode_text(read_file_bytes(path, expected, missing), path, expected)
 
 
 # ---- Table -------------------------------------------------------------------------------------
@@ -99,10 +135,10 @@ def _is_number(token: str) -> bool:
         return False
 
 
-def _split_first_line(text: bytes) -> tuple[list[str], bytes]:
+def _split_first_line(text: bytes, path=None, expected: str = "a CSV header") -> tuple[list[str], bytes]:
     nl = text.find(b"\n")
     first, rest = (text, b"") if nl < 0 else (text[:nl], text[nl + 1:])
-    tokens = [t.strip().strip('"').strip("'") for t in first.decode("utf-8", "replace").split(",")]
+    tokens = [t.strip().strip('"').strip("'") for t in decode_text(first, path, expected).split(",")]
     return tokens, rest
 
 
@@ -114,13 +150,11 @@ def read_table(path: Path | str, columns: Sequence[str], optional: Sequence[str]
     ``len(columns) + len(optional)`` and the documented order is assumed.
     """
     path = Path(path)
-    try:
-        text = path.read_bytes().removeprefix(b"\xef\xbb\xbf").strip()  # drop a UTF-8 byte-order mark
-    except FileNotFoundError:
-        raise GroundedFormatError(path, "file is missing", expected=f"a CSV with columns {tuple(columns)}") from None
+    form = f"a CSV with columns {tuple(columns)}"
+    text = read_file_bytes(path, form).removeprefix(b"\xef\xbb\xbf").strip()  # drop a UTF-8 byte-order mark
     if not text:
-        raise GroundedFormatError(path, "file is empty", expected=f"a CSV with columns {tuple(columns)}")
-    tokens, rest = _split_first_line(text)
+        raise GroundedFormatError(path, "file is empty", expected=form)
+    tokens, rest = _split_first_line(text, path, form)
     if all(_is_number(t) for t in tokens):
         body, line0 = text, 1
         n = len(tokens)
@@ -141,6 +175,10 @@ def read_table(path: Path | str, columns: Sequence[str], optional: Sequence[str]
         if len(set(tokens)) != len(tokens):
             raise GroundedFormatError(path, f"duplicate names in header {tuple(tokens)}", line=1)
         present_opt = [c for c in optional if c in tokens]
+        if present_opt and len(present_opt) != len(optional):
+            absent = [c for c in optional if c not in tokens]
+            raise GroundedFormatError(path, f"header has {present_opt} but lacks {absent}", line=1,
+                                      field=absent[0], expected=f"all of {tuple(optional)} or none of them")
         extras = [c for c in tokens if c not in columns and c not in optional]
         names = tuple(columns) + tuple(present_opt) + tuple(extras)
         order = [tokens.index(c) for c in names]
@@ -177,6 +215,12 @@ def _rows_have_width(body: bytes, ncols: int) -> bool:
 
 def _diagnose_rows(body: bytes, ncols: int, path, line0: int, names, convert, allowed: str = "numbers") -> None:
     """Slow scan that raises a GroundedFormatError at the first malformed line/value."""
+    try:
+        body.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise GroundedFormatError(path, f"byte 0x{body[e.start]:02X} is not UTF-8 text",
+                                  line=line0 + body[:e.start].count(b"\n"),
+                                  expected=f"{ncols} comma-separated {allowed} per row") from None
     for i, raw in enumerate(body.split(b"\n")):
         line = raw.decode("utf-8", "replace").strip()
         fields = line.split(",")
@@ -305,6 +349,7 @@ def parse_frame(data: bytes, path=None) -> np.ndarray:
 
 
 def _diagnose_frame(text: bytes, path) -> None:
+    decode_text(text, path, FRAME_FORM)
     total = 0
     text = text.rstrip(b", \t\r\n")  # a file cut mid-line ends in a separator: report it as truncated
     for i, raw in enumerate(text.split(b"\n")):
@@ -324,9 +369,5 @@ def _diagnose_frame(text: bytes, path) -> None:
 
 
 def read_lgpr_frame(path: Path | str) -> np.ndarray:
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read()
-    except FileNotFoundError:
-        raise GroundedFormatError(path, "frame file is missing", expected="one file per frame listed in frames.csv") from None
+    data = read_file_bytes(path, f"one file per frame listed in frames.csv: {FRAME_FORM}", missing="frame file is missing")
     return parse_frame(data, path)

@@ -3,8 +3,11 @@
 ``GroundedDataset(root)`` parses runs.csv (Table 6.2; with or without header, sensors quoted or
 not) and hands out ``RunReader`` objects. A run reader checks that every sensor runs.csv lists has
 its directory, then reads each file only when asked, validating as it goes: strictly increasing
-timestamps, finite values, integer frame ids, frame shape and int8 range. Every problem raises a
-GroundedFormatError naming the file, line/field and the expected form.
+timestamps, finite values within the physical bounds of ``layout.COLUMN_BOUNDS``, integer frame
+ids in [0, ``layout.MAX_FRAME_ID``], unit quaternions, frame shape and int8 range. Every problem
+(also a directory in place of a file, bytes that are not UTF-8, a truncated point cloud) raises a
+GroundedFormatError naming the file, line/field and the expected form (ARCHITECTURE.md "Errors
+and safety").
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ import numpy as np
 
 from src.data.grounded import layout
 from src.data.grounded.calibration import Calibration, load_calibration
-from src.data.grounded.csvio import Table, read_lgpr_frame, read_table
+from src.data.grounded.csvio import Table, read_lgpr_frame, read_table, read_text_file
 from src.data.grounded.errors import GroundedFormatError
+from src.utils.errors import MapliteError
 from src.data.grounded.groundtruth import ground_truth_poses
 from src.data.grounded.layout import RunInfo
 
@@ -55,11 +59,13 @@ def _convert(path, line, field, value: str, kind):
 
 def parse_runs_csv(path: Path | str) -> list[RunInfo]:
     path = Path(path)
+    text = read_text_file(path, f"columns {layout.RUNS_COLUMNS}", missing="runs.csv is missing")
+    reader = csv.reader(io.StringIO(text))
     try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise GroundedFormatError(path, "runs.csv is missing", expected=f"columns {layout.RUNS_COLUMNS}") from None
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)]
+        rows = [(i + 1, r) for i, r in enumerate(reader) if any(c.strip() for c in r)]
+    except csv.Error as e:
+        raise GroundedFormatError(path, f"not readable as CSV ({e})", line=reader.line_num,
+                                  expected=f"comma-separated rows {layout.RUNS_COLUMNS}") from None
     if not rows:
         raise GroundedFormatError(path, "file is empty", expected=f"columns {layout.RUNS_COLUMNS}")
     first = [c.strip() for c in rows[0][1]]
@@ -105,30 +111,15 @@ def _is_int(s: str) -> bool:
     try:
         int(float(s))
         return True
-    except ValueError:
+    except (ValueError, OverflowError):
         return False
 
 
-_ALLOWED = {"road_type": layout.ROAD_TYPES, "weather": layout.WEATHERS, "lane": layout.LANES,
-            "direction": layout.DIRECTIONS}
-
-
 def _validate_info(info: RunInfo, path, line) -> None:
-    for field, allowed in _ALLOWED.items():
-        value = getattr(info, field)
-        if value not in allowed:
-            raise GroundedFormatError(path, f"value {value!r} is not allowed", line=line, field=field,
-                                      expected=f"one of {allowed}")
-    unknown = [s for s in info.sensors if s not in layout.SENSORS]
-    if unknown:
-        raise GroundedFormatError(path, f"unknown sensors {unknown}", line=line, field="sensors",
-                                  expected=f"names from {layout.SENSORS}")
-    missing = [s for s in layout.REQUIRED_SENSORS if s not in info.sensors]
-    if missing:
-        raise GroundedFormatError(path, f"required sensors {missing} are absent", line=line, field="sensors",
-                                  expected=f"at least {layout.REQUIRED_SENSORS}")
-    if not info.date:
-        raise GroundedFormatError(path, "empty date", line=line, field="date", expected="a date, e.g. 2020-01-31")
+    bad = info.problem()  # Table 6.2 values and the physical bounds, in layout
+    if bad is not None:
+        field, found, expected = bad
+        raise GroundedFormatError(path, f"{field} {found}", line=line, field=field, expected=expected)
 
 
 # ---- table validation --------------------------------------------------------------------------
@@ -142,8 +133,24 @@ def check_finite(table: Table, columns: Iterable[str] | None = None) -> Table:
     bad = ~np.isfinite(sub)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise GroundedFormatError(table.source, f"value {sub[r, c]} (NaN/inf) in row", line=_line(table, r),
+        raise GroundedFormatError(table.source, f"value {float(sub[r, c])} (NaN/inf) in row", line=_line(table, r),
                                   field=cols[c], expected="finite numbers in every row")
+    return table
+
+
+def check_bounds(table: Table, bounds=None) -> Table:
+    """Every column named in ``bounds`` (default ``layout.COLUMN_BOUNDS``) lies in its [low, high]."""
+    bounds = layout.COLUMN_BOUNDS if bounds is None else bounds
+    for col in table.columns:
+        if col not in bounds:
+            continue
+        lo, hi, unit = bounds[col]
+        v = table[col]
+        bad = np.flatnonzero(~((v >= lo) & (v <= hi)))
+        if bad.size:
+            i = int(bad[0])
+            raise GroundedFormatError(table.source, f"value {float(v[i])!r} is physically impossible", line=_line(table, i),
+                                      field=col, expected=f"values in [{lo:g}, {hi:g}] {unit}")
     return table
 
 
@@ -154,18 +161,18 @@ def check_increasing(table: Table, column: str = "timestamp") -> Table:
     if bad.size:
         i = int(bad[0])
         kind = "duplicate" if t[i + 1] == t[i] else "decreasing"
-        raise GroundedFormatError(table.source, f"{kind} {column} {t[i + 1]!r} after {t[i]!r}",
+        raise GroundedFormatError(table.source, f"{kind} {column} {float(t[i + 1])!r} after {float(t[i])!r}",
                                   line=_line(table, i + 1), field=column, expected=f"strictly increasing {column}")
     return table
 
 
 def check_frame_ids(table: Table, column: str = "frame_id") -> Table:
     ids = table[column]
-    nonint = np.flatnonzero((ids != np.round(ids)) | (ids < 0))
+    nonint = np.flatnonzero(~((ids == np.round(ids)) & (ids >= 0) & (ids <= layout.MAX_FRAME_ID)))
     if nonint.size:
         i = int(nonint[0])
-        raise GroundedFormatError(table.source, f"{column} {ids[i]!r}", line=_line(table, i), field=column,
-                                  expected="non-negative integers")
+        raise GroundedFormatError(table.source, f"{column} {float(ids[i])!r}", line=_line(table, i), field=column,
+                                  expected=f"non-negative integers up to {layout.MAX_FRAME_ID} (layout.MAX_FRAME_ID)")
     order = np.argsort(ids, kind="stable")
     dup = np.flatnonzero(np.diff(ids[order]) == 0)
     if dup.size:
@@ -175,14 +182,18 @@ def check_frame_ids(table: Table, column: str = "frame_id") -> Table:
     return table
 
 
-def check_quaternions(table: Table, names=("qx", "qy", "qz", "qw")) -> Table:
+def check_quaternions(table: Table, names=("qx", "qy", "qz", "qw"), allow_zero: bool = False) -> Table:
+    """Unit quaternions (norm within 1e-2 of 1); with ``allow_zero`` also all-zero rows (no orientation)."""
     q = table.select(names).array
     norm = np.linalg.norm(q, axis=1)
-    bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-2)
+    ok = np.abs(norm - 1.0) <= 1e-2
+    if allow_zero:
+        ok |= norm == 0.0
+    bad = np.flatnonzero(~ok)
     if bad.size:
         i = int(bad[0])
         raise GroundedFormatError(table.source, f"quaternion norm {norm[i]:.4f}", line=_line(table, i),
-                                  field="qx,qy,qz,qw", expected="unit quaternions")
+                                  field="qx,qy,qz,qw", expected="unit quaternions" + (" or all zeros" if allow_zero else ""))
     return table
 
 
@@ -223,13 +234,19 @@ class RunReader:
         """frames.csv: frame_id, timestamp (+ lgpr_utm_x, lgpr_utm_y, lgpr_yaw when present)."""
         def load():
             t = read_table(self._need("lgpr") / "frames.csv", layout.LGPR_FRAMES_COLUMNS, layout.LGPR_GPS_COLUMNS)
-            check_finite(t, layout.LGPR_FRAMES_COLUMNS)
+            # The LGPR GPS (prior) columns have no "missing" value: NaN is refused like anywhere else.
+            check_finite(t, layout.LGPR_FRAMES_COLUMNS + tuple(c for c in layout.LGPR_GPS_COLUMNS if c in t))
             check_frame_ids(t)
+            check_bounds(t)
             return check_increasing(t)
         return self._cached("lgpr", load)
 
     def frame_path(self, frame_id: int, kind: str = "gmr") -> Path:
-        return layout.lgpr_frame_path(self.dir, frame_id, frame_kind(kind))
+        try:
+            return layout.lgpr_frame_path(self.dir, frame_id, frame_kind(kind))
+        except ValueError:
+            raise GroundedFormatError(self.dir / "lgpr" / "frames", f"frame id {frame_id!r}", field="frame_id",
+                                      expected=f"an integer frame id in [0, {layout.MAX_FRAME_ID}]") from None
 
     def lgpr_frame(self, frame_id: int, kind: str = "gmr") -> np.ndarray:
         """(11, 369) int8 frame; kind 'gmr' (mean removed) or 'raw'/'gpr'."""
@@ -251,13 +268,14 @@ class RunReader:
         return out
 
     # -- tables ------------------------------------------------------------------------------
-    def _table(self, sensor: str, name: str, columns, quaternion: bool) -> Table:
+    def _table(self, sensor: str, name: str, columns, quaternion: bool | str) -> Table:
         def load():
             t = read_table(self._need(sensor) / f"{name}.csv", columns)
             check_finite(t, columns)
+            check_bounds(t)
             check_increasing(t)
             if quaternion:
-                check_quaternions(t)
+                check_quaternions(t, allow_zero=quaternion == "or_zero")
             return t
         return self._cached(name, load)
 
@@ -268,8 +286,8 @@ class RunReader:
         return self._table("odom", "encoder", layout.ENCODER_COLUMNS, False)
 
     def imu(self) -> Table:
-        # Orientation is not checked for unit norm: IMUs without an orientation estimate log zeros.
-        return self._table("odom", "imu", layout.IMU_COLUMNS, False)
+        # Orientation: unit quaternions, or all zeros (IMUs without an orientation estimate log zeros).
+        return self._table("odom", "imu", layout.IMU_COLUMNS, "or_zero")
 
     def odom(self) -> Table:
         return self._table("odom", "odom", layout.ODOM_COLUMNS, True)
@@ -284,6 +302,7 @@ class RunReader:
             t = read_table(self._need(sensor) / f"{sensor}.csv", columns)
             check_finite(t)
             check_frame_ids(t)
+            check_bounds(t)
             return check_increasing(t)
         return self._cached(sensor, load)
 
@@ -294,7 +313,7 @@ class RunReader:
         """RGB (H, W, 3) uint8 (grey images come back as (H, W))."""
         import cv2
 
-        path = self._need("camera") / "frames" / f"{int(frame_id)}.png"
+        path = self._need("camera") / "frames" / f"{self._frame_id(frame_id, 'camera')}.png"
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise GroundedFormatError(path, "image is missing or unreadable", expected="a PNG per camera.csv frame_id")
@@ -306,20 +325,50 @@ class RunReader:
         return self._index("lidar", layout.LIDAR_COLUMNS)
 
     def lidar_points(self, frame_id: int) -> np.ndarray:
-        """(P, 4) float32 x, y, z, intensity in the Velodyne frame."""
+        """(P, 4) float32 x, y, z, intensity in the Velodyne frame.
+
+        NaN points (organised clouds mark non-returns so) pass; inf or coordinates beyond
+        ``layout.MAX_LIDAR_COORD_M`` do not. A cloud with fewer points than its header's POINTS
+        (a truncated file) is refused. Errors of the PCD parser come out as project errors: a
+        MapliteError as raised, anything else as a GroundedFormatError naming the file.
+        """
         from pypcd4 import PointCloud
 
-        path = self._need("lidar") / "frames" / f"{int(frame_id)}.pcd"
+        fid = self._frame_id(frame_id, "lidar")
+        path = self._need("lidar") / "frames" / f"{fid}.pcd"
+        form = "a PCD per lidar.csv frame_id with fields x y z intensity"
         if not path.exists():
-            raise GroundedFormatError(path, "point cloud is missing", expected="a PCD per lidar.csv frame_id")
+            raise GroundedFormatError(path, "point cloud is missing", expected=form)
+        if not path.is_file():
+            raise GroundedFormatError(path, "is not a regular file", expected=form)
         try:
             pc = PointCloud.from_path(path)
-        except Exception as e:  # pypcd4 raises assorted types on malformed headers
-            raise GroundedFormatError(path, f"unreadable PCD ({e})", expected="PCD with fields x y z intensity") from None
-        missing = [f for f in ("x", "y", "z", "intensity") if f not in pc.fields]
-        if missing:
-            raise GroundedFormatError(path, f"PCD fields {pc.fields} lack {missing}", expected="fields x y z intensity")
-        return np.asarray(pc.numpy(("x", "y", "z", "intensity")), dtype=np.float32).reshape(-1, 4)
+            missing = [f for f in ("x", "y", "z", "intensity") if f not in pc.fields]
+            if missing:
+                raise GroundedFormatError(path, f"PCD fields {pc.fields} lack {missing}", expected="fields x y z intensity")
+            declared = int(pc.metadata.points)
+            pts = np.asarray(pc.numpy(("x", "y", "z", "intensity")), dtype=np.float32).reshape(-1, 4)
+        except MapliteError:
+            raise
+        except Exception as e:  # noqa: BLE001 - pypcd4 raises assorted types (ValueError, struct/lzf/Unicode errors)
+            raise GroundedFormatError(path, f"unreadable PCD ({type(e).__name__}: {e})", expected=form) from None
+        if len(pts) != declared:
+            raise GroundedFormatError(path, f"{len(pts)} points but the header declares {declared} (truncated file?)",
+                                      field="POINTS", expected="as many points as POINTS")
+        xyz = pts[:, :3]
+        bad = np.isinf(pts).any(axis=1) | (np.abs(np.nan_to_num(xyz)) > layout.MAX_LIDAR_COORD_M).any(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise GroundedFormatError(path, f"point {i} is {pts[i].tolist()}", field="x,y,z",
+                                      expected=f"coordinates within {layout.MAX_LIDAR_COORD_M:g} m (NaN for a non-return)")
+        return pts
+
+    def _frame_id(self, frame_id, sensor: str) -> int:
+        try:
+            return layout.frame_id_int(frame_id)
+        except ValueError:
+            raise GroundedFormatError(self.dir / sensor / "frames", f"frame id {frame_id!r}", field="frame_id",
+                                      expected=f"an integer frame id in [0, {layout.MAX_FRAME_ID}]") from None
 
 
 # ---- dataset -----------------------------------------------------------------------------------
