@@ -24,6 +24,11 @@ the file's x, y plus x/yTranslation are coordinates of that projection. Otherwis
 point, to within the projection difference: about 1 degree of rotation, so metres over a km)
 gives epsg and origin. Placeholders (999 / -999, as in DEU_Starnberg) or no location (2018b)
 give epsg = 0: the coordinates stay the file's own.
+
+Bad values (ARCHITECTURE.md "Errors and safety"): a point coordinate or translation that is not
+finite or lies beyond ``src.maps.sd_map.MAX_ABS_COORD_M`` (a metric map's coordinates cannot be
+1e300 m), and a file that is not well-formed XML (bad bytes, unknown encoding, a directory), raise
+MapFormatError naming the file, the lanelet and the element.
 """
 
 from __future__ import annotations
@@ -33,9 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from src.maps.errors import MapFormatError
+from src.maps.errors import MapFormatError, check_map_file
 from src.maps.hd_map import LANE_LINE, ROAD_BORDER, VIRTUAL, HDLane, HDMap
 from src.maps.hd_structure import assemble_hd_map
+from src.maps.sd_map import MAX_ABS_COORD_M
 from src.geometry.utm import lonlat_to_utm, utm_epsg
 
 NON_VEHICLE = frozenset({"sidewalk", "crosswalk", "bicycleLane"})
@@ -43,11 +49,16 @@ PAINTED = frozenset({"dashed", "solid", "broad_dashed", "broad_solid"})
 
 
 def _float(el, tag: str, where: str) -> float:
+    """A point coordinate: finite and within +-MAX_ABS_COORD_M (module doc, bad values)."""
     child = el.find(tag)
     try:
-        return float(child.text)
+        value = float(child.text)
     except (AttributeError, TypeError, ValueError):
         raise MapFormatError(f"{where}: <{tag}> missing or not a number (expected a float)") from None
+    if not (np.isfinite(value) and abs(value) <= MAX_ABS_COORD_M):
+        raise MapFormatError(f"{where}: <{tag}>{child.text.strip()}</{tag}>; expected a finite coordinate within "
+                             f"+-{MAX_ABS_COORD_M:g} m")
+    return value
 
 
 def _bound(lanelet, side: str, path: Path, lid: int) -> tuple[np.ndarray, str | None]:
@@ -55,7 +66,8 @@ def _bound(lanelet, side: str, path: Path, lid: int) -> tuple[np.ndarray, str | 
     where = f"{path}: lanelet {lid} {side}Bound"
     if el is None:
         raise MapFormatError(f"{where} missing (expected <{side}Bound> with >= 2 <point><x/><y/></point>)")
-    pts = np.array([[_float(p, "x", where), _float(p, "y", where)] for p in el.findall("point")], dtype=float)
+    pts = np.array([[_float(p, "x", f"{where} point {i}"), _float(p, "y", f"{where} point {i}")]
+                    for i, p in enumerate(el.findall("point"))], dtype=float).reshape(-1, 2)
     if len(pts) < 2:
         raise MapFormatError(f"{where} has {len(pts)} point(s); expected >= 2")
     marking = el.findtext("lineMarking")
@@ -75,6 +87,18 @@ def _ref(el, path: Path, lid: int, what: str) -> int:
         raise MapFormatError(f"{path}: lanelet {lid} <{what}> ref={el.get('ref')!r}; expected an integer id") from None
 
 
+def _translation(geo, tag: str, path: Path) -> float:
+    text = geo.findtext(tag)
+    try:
+        value = float(text or 0.0)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and abs(value) <= MAX_ABS_COORD_M):
+        raise MapFormatError(f"{path}: location/geoTransformation/{tag} = {text!r}; expected a finite offset "
+                             f"within +-{MAX_ABS_COORD_M:g} m")
+    return value
+
+
 def _georeference(root, path: Path) -> tuple[int, np.ndarray, callable]:
     """(epsg, origin, to_local) where to_local maps file x, y arrays to the HDMap frame."""
     loc = root.find("location")
@@ -90,10 +114,12 @@ def _georeference(root, path: Path) -> tuple[int, np.ndarray, callable]:
         except Exception as exc:
             raise MapFormatError(f"{path}: location/geoTransformation/geoReferenceSurface {surface!r} is not a "
                                  f"proj string or EPSG code ({exc})") from exc
-        tx = float(geo.findtext("xTranslation") or 0.0)
-        ty = float(geo.findtext("yTranslation") or 0.0)
+        tx, ty = (_translation(geo, t, path) for t in ("xTranslation", "yTranslation"))
         to_ll = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
         lon0, lat0 = to_ll.transform(tx, ty)
+        if not (np.isfinite(lon0) and np.isfinite(lat0) and abs(lat0) <= 84.0):   # UTM covers 80 S .. 84 N
+            raise MapFormatError(f"{path}: location/geoTransformation: the translation ({tx:g}, {ty:g}) in "
+                                 f"{surface.strip()!r} is lon {lon0:g}, lat {lat0:g}; expected a place UTM covers")
         epsg = utm_epsg(lon0, lat0)
         e0, n0, _ = lonlat_to_utm(lon0, lat0, epsg)
         origin = np.array([float(e0), float(n0)])
@@ -120,11 +146,10 @@ def read_commonroad(path, name: str = "", unmarked_shared_boundary: str = LANE_L
     path = Path(path)
     if unmarked_shared_boundary not in (LANE_LINE, VIRTUAL):
         raise ValueError(f"unmarked_shared_boundary={unmarked_shared_boundary!r}; expected 'lane_line' or 'virtual'")
-    if not path.is_file():
-        raise MapFormatError(f"{path}: no such file (expected a CommonRoad .xml scenario)")
+    check_map_file(path, "a CommonRoad .xml scenario")
     try:
         root = ET.parse(str(path)).getroot()
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError, ValueError, OSError) as exc:   # LookupError: unknown encoding
         raise MapFormatError(f"{path}: not well-formed XML ({exc}); expected a CommonRoad scenario") from exc
     if root.tag != "commonRoad":
         raise MapFormatError(f"{path}: root element <{root.tag}>; expected <commonRoad>")
@@ -156,7 +181,8 @@ def read_commonroad(path, name: str = "", unmarked_shared_boundary: str = LANE_L
                     raise MapFormatError(f"{path}: lanelet {lid} adjacent{side} drivingDir={d!r}; "
                                          "expected 'same' or 'opposite'")
                 adj[side] = (_ref(a, path, lid, f"adjacent{side}"), d == "opposite")
-        raw[lid] = {"left": to_local(left), "right": to_local(right), "lmark": lmark, "rmark": rmark, "adj": adj,
+        raw[lid] = {"left": _local(to_local, left, path, lid, "left"), "right": _local(to_local, right, path, lid, "right"),
+                    "lmark": lmark, "rmark": rmark, "adj": adj,
                     "succ": [_ref(s, path, lid, "successor") for s in el.findall("successor")],
                     "pred": [_ref(p, path, lid, "predecessor") for p in el.findall("predecessor")],
                     "subtype": ",".join(sorted(types))}
@@ -181,6 +207,18 @@ def read_commonroad(path, name: str = "", unmarked_shared_boundary: str = LANE_L
     # CommonRoad stores each relation on one side only in some files; make them symmetric
     lanes = _symmetric_links(lanes)
     return assemble_hd_map(lanes, epsg=epsg, origin=origin, source=str(path), name=name or path.stem)
+
+
+def _local(to_local, xy: np.ndarray, path: Path, lid: int, side: str) -> np.ndarray:
+    """File coordinates in the HDMap frame; MapFormatError when the projection leaves them
+    non-finite or beyond MAX_ABS_COORD_M (a point the geo-reference cannot place)."""
+    out = np.asarray(to_local(xy), dtype=float)
+    bad = ~np.isfinite(out).all(axis=1) | (np.abs(np.nan_to_num(out, nan=np.inf)) > MAX_ABS_COORD_M).any(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise MapFormatError(f"{path}: lanelet {lid} {side}Bound point {i}: the geo-reference puts it at "
+                             f"{out[i].tolist()}; expected finite local coordinates within +-{MAX_ABS_COORD_M:g} m")
+    return out
 
 
 def _symmetric_links(lanes: dict[int, HDLane]) -> dict[int, HDLane]:

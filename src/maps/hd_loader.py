@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from src.maps.errors import MapFormatError
+from src.maps.errors import MapFormatError, check_map_file
 from src.maps.hd_map import HDMap
 
 _HEAD_BYTES = 4096
@@ -18,8 +18,11 @@ _HEAD_BYTES = 4096
 
 def sniff_root(path: Path) -> str | None:
     """Name of the first XML element in the file, or None when the start is not XML."""
-    with open(path, "rb") as f:
-        head = f.read(_HEAD_BYTES).decode("utf-8", errors="replace")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(_HEAD_BYTES).decode("utf-8", errors="replace")
+    except OSError as exc:
+        raise MapFormatError(f"{path}: cannot be read ({exc}); expected a Lanelet2 .osm or CommonRoad .xml map") from exc
     head = re.sub(r"<\?.*?\?>|<!--.*?-->|<!DOCTYPE[^>]*>", "", head, flags=re.DOTALL)
     m = re.match(r"\s*<([A-Za-z_][\w.\-:]*)", head)
     return m.group(1) if m else None
@@ -28,8 +31,7 @@ def sniff_root(path: Path) -> str | None:
 def load_hd_map(path, **kwargs) -> HDMap:
     """Read a Lanelet2 OSM or CommonRoad XML map into an HDMap (kwargs go to the reader)."""
     path = Path(path)
-    if not path.is_file():
-        raise MapFormatError(f"{path}: no such file (expected a Lanelet2 .osm or CommonRoad .xml map)")
+    check_map_file(path, "a Lanelet2 .osm or CommonRoad .xml map")
     root = sniff_root(path)
     if root == "osm":
         from src.maps.lanelet2_reader import read_lanelet2

@@ -23,6 +23,7 @@ import numpy as np
 from src.geometry.polyline import arc_length, point_at
 from src.maps.components import UnionFind
 from src.maps.errors import MapFormatError
+from src.maps.sd_map import MAX_ABS_COORD_M
 
 LANE_LINE, ROAD_BORDER, VIRTUAL = "lane_line", "road_border", "virtual"
 BOUNDARY_KINDS = (LANE_LINE, ROAD_BORDER, VIRTUAL)
@@ -180,6 +181,9 @@ class HDMap:
                 if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not np.all(np.isfinite(p)):
                     raise MapFormatError(f"{where}: lane {lane.id} {side} boundary has shape {p.shape}; "
                                          "expected finite (N>=2, 2)")
+                if np.abs(p).max() > MAX_ABS_COORD_M:
+                    raise MapFormatError(f"{where}: lane {lane.id} {side} boundary reaches {np.abs(p).max():.3g} m; "
+                                         f"expected local coordinates within +-{MAX_ABS_COORD_M:g} m")
                 kind = getattr(lane, f"{side}_kind")
                 if kind not in BOUNDARY_KINDS:
                     raise MapFormatError(f"{where}: lane {lane.id} {side}_kind {kind!r}; "

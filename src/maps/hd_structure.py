@@ -50,6 +50,7 @@ from src.maps.hd_map import (
 
 RASTER_RES_M = 0.2     # ours: intersection polygon union grid, finer than lane-line width
 CLOSE_M = 1.0          # ours: closes slivers between adjacent lane polygons
+MAX_UNION_CELLS = 25_000_000   # ours: 25 MB grid (a 1 km square at 0.2 m); wider clusters use coarser cells
 
 
 def _lateral(lane: HDLane) -> list[int]:
@@ -90,13 +91,15 @@ def _union_polygon(polys: list[np.ndarray]) -> np.ndarray:
     pts = np.concatenate(polys)
     lo = pts.min(axis=0) - 2 * CLOSE_M
     hi = pts.max(axis=0) + 2 * CLOSE_M
-    w, h = (np.ceil((hi - lo) / RASTER_RES_M).astype(int) + 1)
+    # a cluster too wide for the 0.2 m grid (lanes km long) is rasterised coarser, never allocated
+    res = max(RASTER_RES_M, float(np.sqrt(np.prod(hi - lo) / MAX_UNION_CELLS)))
+    w, h = (np.ceil((hi - lo) / res).astype(int) + 1)
     img = np.zeros((h, w), np.uint8)
     shift = 4
     for p in polys:
-        q = np.round((p - lo) / RASTER_RES_M * (1 << shift)).astype(np.int32)
+        q = np.round((p - lo) / res * (1 << shift)).astype(np.int32)
         cv2.fillPoly(img, [q.reshape(-1, 1, 2)], 255, lineType=cv2.LINE_8, shift=shift)
-    k = max(round(CLOSE_M / RASTER_RES_M), 1) | 1
+    k = max(round(CLOSE_M / res), 1) | 1
     img = cv2.morphologyEx(img, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
     contours, _ = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
@@ -106,8 +109,8 @@ def _union_polygon(polys: list[np.ndarray]) -> np.ndarray:
         c = cv2.convexHull(np.concatenate(contours))
     else:
         c = contours[0]
-    c = cv2.approxPolyDP(c, 1.0, True).reshape(-1, 2).astype(float)   # 1 px = 0.2 m tolerance
-    ring = c * RASTER_RES_M + lo
+    c = cv2.approxPolyDP(c, 1.0, True).reshape(-1, 2).astype(float)   # 1 px tolerance (0.2 m on the default grid)
+    ring = c * res + lo
     return np.concatenate([ring, ring[:1]])
 
 

@@ -17,6 +17,12 @@ allowed does not matter for the map's geometry. Boundary kinds from the linestri
 painted lines (line_thin, line_thick, bike/pedestrian/zebra markings, zig-zag) -> 'lane_line';
 physical edges (curbstone, road_border, guard_rail, wall, fence, keepout) -> 'road_border';
 'virtual' or untyped -> 'virtual'.
+
+Bad values (ARCHITECTURE.md "Errors and safety"): a file that is not well-formed XML (bad bytes,
+unknown encoding), a node whose lat/lon is not a number in range (lanelet2 itself would read
+'abc' as 0), and lane points that project to non-finite coordinates or beyond
+``src.maps.sd_map.MAX_ABS_COORD_M`` raise MapFormatError naming the file, the lanelet, the
+boundary or the node.
 """
 
 from __future__ import annotations
@@ -26,9 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from src.maps.errors import MapFormatError
+from src.maps.errors import MapFormatError, check_map_file
 from src.maps.hd_map import LANE_LINE, ROAD_BORDER, VIRTUAL, HDLane, HDMap
 from src.maps.hd_structure import assemble_hd_map
+from src.maps.sd_map import MAX_ABS_COORD_M
 from src.geometry.utm import lonlat_to_utm
 
 PAINTED = frozenset({"line_thin", "line_thick", "bike_marking", "pedestrian_marking", "zebra_marking",
@@ -54,12 +61,42 @@ def first_node_latlon(path: Path) -> tuple[float, float]:
     try:
         for _, el in ET.iterparse(str(path), events=("start",)):
             if el.tag == "node":
-                return float(el.get("lat")), float(el.get("lon"))
+                return _node_latlon(el, path)
             if el.tag not in ("osm", "bounds", "node"):
                 break
-    except (ET.ParseError, TypeError, ValueError) as exc:
+    except (ET.ParseError, LookupError, OSError) as exc:   # LookupError: unknown encoding
         raise MapFormatError(f"{path}: not an OSM XML file with node lat/lon ({exc})") from exc
     raise MapFormatError(f"{path}: no <node lat=.. lon=..> before other elements (expected Lanelet2 OSM-XML)")
+
+
+def _node_latlon(el, path: Path) -> tuple[float, float]:
+    """A <node>'s (lat, lon); MapFormatError unless both are numbers in range."""
+    try:
+        lat, lon = float(el.get("lat")), float(el.get("lon"))
+    except (TypeError, ValueError):
+        lat = lon = float("nan")
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):   # also refuses NaN
+        raise MapFormatError(f"{path}: node {el.get('id')} lat={el.get('lat')!r} lon={el.get('lon')!r}; "
+                             "expected numbers, lat in [-90, 90] and lon in [-180, 180]")
+    return lat, lon
+
+
+def check_nodes(path: Path) -> tuple[float, float]:
+    """Check every <node> of an OSM XML file (lanelet2's parser reads a lat/lon that is not a number
+    as 0, a point thousands of km away) and return the first one's (lat, lon)."""
+    first = None
+    try:
+        for _, el in ET.iterparse(str(path), events=("end",)):
+            if el.tag == "node":
+                latlon = _node_latlon(el, path)
+                first = first or latlon
+            if el.tag in ("node", "way", "relation"):
+                el.clear()
+    except (ET.ParseError, LookupError, OSError) as exc:   # LookupError: unknown encoding
+        raise MapFormatError(f"{path}: not a readable Lanelet2 OSM-XML map (not well-formed XML: {exc})") from exc
+    if first is None:
+        raise MapFormatError(f"{path}: no <node lat=.. lon=..> (expected Lanelet2 OSM-XML)")
+    return first
 
 
 def read_lanelet2(path, origin_latlon: tuple[float, float] | None = None, name: str = "") -> HDMap:
@@ -69,9 +106,9 @@ def read_lanelet2(path, origin_latlon: tuple[float, float] | None = None, name: 
     from lanelet2.projection import UtmProjector
 
     path = Path(path)
-    if not path.is_file():
-        raise MapFormatError(f"{path}: no such file (expected a Lanelet2 .osm map)")
-    lat0, lon0 = origin_latlon if origin_latlon is not None else first_node_latlon(path)
+    check_map_file(path, "a Lanelet2 .osm map")
+    first = check_nodes(path)
+    lat0, lon0 = origin_latlon if origin_latlon is not None else first
     try:
         lmap, errors = lanelet2.io.loadRobust(str(path), UtmProjector(Origin(lat0, lon0)))
     except Exception as exc:   # lanelet2 raises its own exception types with the parser's message
@@ -98,8 +135,15 @@ def read_lanelet2(path, origin_latlon: tuple[float, float] | None = None, name: 
     if not directed:
         raise MapFormatError(f"{path}: no lanelet is drivable by vehicles under German traffic rules")
 
-    def pts(ls) -> np.ndarray:
-        return np.array([[p.x, p.y] for p in ls], dtype=float)
+    def pts(ls, lanelet_id: int) -> np.ndarray:
+        out = np.array([[p.x, p.y] for p in ls], dtype=float)
+        bad = ~np.isfinite(out).all(axis=1) | (np.abs(np.nan_to_num(out, nan=np.inf)) > MAX_ABS_COORD_M).any(axis=1)
+        if bad.any():
+            p = ls[int(np.argmax(bad))]
+            raise MapFormatError(f"{path}: lanelet {lanelet_id} bound {ls.id} node {p.id} projects to "
+                                 f"({p.x:.6g}, {p.y:.6g}) m; expected finite local coordinates within "
+                                 f"+-{MAX_ABS_COORD_M:g} m (node lat/lon out of range?)")
+        return out
 
     geom = {}
     by_ls: dict[int, list[tuple[int, str]]] = {}   # linestring id -> (lane, side)
@@ -110,7 +154,7 @@ def read_lanelet2(path, origin_latlon: tuple[float, float] | None = None, name: 
                 raise MapFormatError(f"{path}: lanelet {abs(k)} {side} bound {ls.id} has {len(ls)} point(s); "
                                      "expected >= 2")
             by_ls.setdefault(ls.id, []).append((k, side))
-        geom[k] = (pts(lb), pts(rb), lb.id, rb.id,
+        geom[k] = (pts(lb, abs(k)), pts(rb, abs(k)), lb.id, rb.id,
                    boundary_kind(_attr(lb, "type")), boundary_kind(_attr(rb, "type")))
 
     def neighbour(k: int, ls_id: int, side: str) -> tuple[int | None, bool]:

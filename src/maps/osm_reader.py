@@ -9,6 +9,19 @@ Parsing uses pyosmium; tags are interpreted here:
 - ``oneway`` yes/true/1 (forward), -1/reverse (the way is reversed), roundabouts are one-way;
 - ``lanes``, ``lanes:forward``, ``lanes:backward`` (defaults: 1 per direction, all forward if one-way);
 - ``maxspeed`` "50", "30 mph", "50 km/h", "10 knots" -> m/s, anything else -> None.
+
+Bad values (ARCHITECTURE.md "Errors and safety"; the limits are ``src.maps.sd_map``'s):
+- a lane tag that is a number must give ``lanes`` 1..MAX_LANES (OSM counts the lanes for motor
+  traffic, so a drivable way has at least one) and ``lanes:forward`` / ``lanes:backward``
+  0..MAX_LANES ('1.5', a wide lane, counts whole lanes: 1); a way left with no lane in either
+  direction (0/0), or a one-way way whose only direction has 0, is refused. One direction of 0
+  on a two-way way is kept as tagged. Lane values that are not numbers ("2;3" uses its first
+  entry, "two", "") fall back to the defaults: such tags are common in OSM and say nothing
+  impossible;
+- a ``maxspeed`` number must be in (0, MAX_SPEED_KMH] km/h;
+- a node the file holds with a location out of range (lat beyond +-90, lon beyond +-180) is
+  refused; a node the file does not hold (clipped at the extract's border) cuts the way there.
+Every refusal is a MapFormatError naming the file, the way or node and the tag.
 """
 
 from __future__ import annotations
@@ -18,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from src.maps.errors import MapFormatError
-from src.maps.sd_map import SDEdge, SDMap, SDNode
+from src.maps.errors import MapFormatError, check_map_file
+from src.maps.sd_map import MAX_LANES, MAX_SPEED_KMH, SDEdge, SDMap, SDNode
 from src.geometry.utm import check_in_zone, lonlat_to_utm
 
 DRIVABLE = frozenset({
@@ -27,39 +40,54 @@ DRIVABLE = frozenset({
     "service", "living_street", "road",
     "motorway_link", "trunk_link", "primary_link", "secondary_link", "tertiary_link",
 })
+_UNDEFINED_COORD = 2**31 - 1   # osmium's fixed-point coordinate of a node the file does not hold
 _SPEED_UNITS = {"": 1 / 3.6, "km/h": 1 / 3.6, "kmh": 1 / 3.6, "kph": 1 / 3.6, "mph": 0.44704, "knots": 0.514444}
 
 
-def parse_maxspeed(value: str | None) -> float | None:
-    """'50' / '50 km/h' / '30 mph' / '10 knots' -> m/s; None, 'none', 'signals', 'DE:urban' -> None."""
+def parse_maxspeed(value: str | None, where: str = "maxspeed") -> float | None:
+    """'50' / '50 km/h' / '30 mph' / '10 knots' -> m/s; None, 'none', 'signals', 'DE:urban' -> None.
+    A number outside (0, MAX_SPEED_KMH] km/h raises MapFormatError naming ``where``."""
     if not value:
         return None
     m = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]+)?)\s*(km/h|kmh|kph|mph|knots)?\s*", value)
     if not m:
         return None
-    return float(m.group(1)) * _SPEED_UNITS[m.group(2) or ""]
+    mps = float(m.group(1)) * _SPEED_UNITS[m.group(2) or ""]
+    if not (np.isfinite(mps) and 0.0 < mps <= MAX_SPEED_KMH / 3.6):
+        raise MapFormatError(f"{where}: maxspeed={value!r} is {mps * 3.6:.4g} km/h; expected a speed limit in "
+                             f"(0, {MAX_SPEED_KMH:g}] km/h (or a non-numeric value such as 'none')")
+    return mps
 
 
-def _int_tag(tags: dict, key: str, where: str) -> int | None:
+def _int_tag(tags: dict, key: str, where: str, low: int) -> int | None:
+    """The lane count of tag ``key``: None when absent or not a number (OSM noise: the defaults
+    apply); MapFormatError for a number that cannot be a lane count (not finite, outside low..MAX_LANES)."""
     raw = tags.get(key)
     if raw is None:
         return None
+    text = str(raw).split(";")[0].strip()
     try:
-        return max(int(float(raw.split(";")[0])), 0)
+        value = float(text)
     except ValueError:
         return None   # malformed lane counts are common in OSM; fall back to the defaults
+    if not (np.isfinite(value) and low <= int(value) <= MAX_LANES):
+        raise MapFormatError(f"{where}: {key}={raw!r}; expected a number of lanes {low}..{MAX_LANES}")
+    return int(value)   # '1.5' (a wide lane, used in OSM) counts as 1
 
 
-def way_attributes(tags: dict, where: str = "") -> dict:
-    """The SDEdge attributes a way's tags give, in the way's own node order (plus 'reverse')."""
+def way_attributes(tags: dict, where: str = "way") -> dict:
+    """The SDEdge attributes a way's tags give, in the way's own node order (plus 'reverse');
+    MapFormatError naming ``where`` and the tag for impossible lane counts or speeds (module doc)."""
     oneway_tag = str(tags.get("oneway", "")).lower()
     reverse = oneway_tag in ("-1", "reverse")
     oneway = reverse or oneway_tag in ("yes", "true", "1") or tags.get("junction") in ("roundabout", "circular") \
         or tags.get("highway") == "motorway"
-    lanes = _int_tag(tags, "lanes", where)
-    fwd = _int_tag(tags, "lanes:forward", where)
-    bwd = _int_tag(tags, "lanes:backward", where)
+    lanes = _int_tag(tags, "lanes", where, low=1)
+    fwd = _int_tag(tags, "lanes:forward", where, low=0)
+    bwd = _int_tag(tags, "lanes:backward", where, low=0)
     if oneway:
+        if fwd == 0:
+            raise MapFormatError(f"{where}: lanes:forward=0 on a one-way way; expected >= 1 lane in its direction")
         fwd, bwd = fwd or lanes or 1, 0
     else:
         if fwd is None and bwd is None:
@@ -68,8 +96,14 @@ def way_attributes(tags: dict, where: str = "") -> dict:
             fwd = max((lanes or bwd + 1) - bwd, 1)
         elif bwd is None:
             bwd = max((lanes or fwd + 1) - fwd, 1)
+        if fwd + bwd == 0:
+            raise MapFormatError(f"{where}: lanes:forward=0 and lanes:backward=0; expected >= 1 lane in at least "
+                                 "one direction")
+        if fwd + bwd > MAX_LANES:
+            raise MapFormatError(f"{where}: lanes:forward + lanes:backward = {fwd + bwd}; expected at most "
+                                 f"{MAX_LANES} lanes")
     return {"name": tags.get("name", ""), "highway": tags.get("highway", ""), "lanes_forward": int(fwd),
-            "lanes_backward": int(bwd), "speed_limit_mps": parse_maxspeed(tags.get("maxspeed")),
+            "lanes_backward": int(bwd), "speed_limit_mps": parse_maxspeed(tags.get("maxspeed"), where),
             "oneway": bool(oneway), "reverse": reverse}
 
 
@@ -81,6 +115,7 @@ def _collect(path: Path, highways: frozenset) -> tuple[list, dict]:
 
     ways: list[tuple[int, list[int], dict]] = []
     locs: dict[int, tuple[float, float]] = {}
+    bad: list[tuple[int, int, float, float]] = []   # (way, node, lon, lat) held by the file but out of range
 
     class Handler(osmium.SimpleHandler):
         def way(self, w):
@@ -89,8 +124,12 @@ def _collect(path: Path, highways: frozenset) -> tuple[list, dict]:
                 return
             ids = []
             for n in w.nodes:
-                if n.location.valid():
-                    locs[n.ref] = (n.location.lon, n.location.lat)
+                loc = n.location
+                if loc.valid():
+                    locs[n.ref] = (loc.lon, loc.lat)
+                elif loc.x != _UNDEFINED_COORD and not bad:
+                    # the file has the node, but its location is out of range: not a clipped node
+                    bad.append((w.id, n.ref, loc.x / 1e7, loc.y / 1e7))
                 ids.append(n.ref)
             ways.append((w.id, ids, {t.k: t.v for t in w.tags}))
 
@@ -98,6 +137,10 @@ def _collect(path: Path, highways: frozenset) -> tuple[list, dict]:
         Handler().apply_file(str(path), locations=True)
     except Exception as exc:  # osmium raises RuntimeError subclasses with terse messages
         raise MapFormatError(f"{path}: not a readable OSM XML/PBF file ({exc})") from exc
+    if bad:
+        way_id, node_id, lon, lat = bad[0]
+        raise MapFormatError(f"{path}: node {node_id} of way {way_id} at lat {lat:.7g}, lon {lon:.7g}; expected "
+                             "lat in [-90, 90] and lon in [-180, 180]")
     return ways, locs
 
 
@@ -108,8 +151,7 @@ def read_osm(path, highways=DRIVABLE, largest_component: bool = False) -> SDMap:
     there: each run of consecutive located nodes becomes its own piece.
     """
     path = Path(path)
-    if not path.is_file():
-        raise MapFormatError(f"{path}: no such file (expected an OSM .osm, .osm.bz2 or .osm.pbf extract)")
+    check_map_file(path, "an OSM .osm, .osm.bz2 or .osm.pbf extract")
     ways, locs = _collect(path, frozenset(highways))
     if not ways:
         raise MapFormatError(f"{path}: no ways tagged highway in {sorted(highways)} (expected a road network)")
@@ -160,6 +202,9 @@ def read_osm(path, highways=DRIVABLE, largest_component: bool = False) -> SDMap:
                 if len(poly) >= 2:
                     edges_raw.append((seg[0], seg[-1], poly, attrs, way_id))
                 start = i
+    if not edges_raw:
+        raise MapFormatError(f"{path}: every drivable way has all its nodes at one location (within 1 mm); "
+                             "expected roads of positive length")
     origin = np.min(np.concatenate([e[2] for e in edges_raw]), axis=0)
     origin = np.floor(origin)
 

@@ -7,6 +7,8 @@ direction, speed limit, one-way. Coordinates are metres in a local frame: UTM (`
 ``origin`` so that float64 keeps millimetres.
 
 This module is format-free (readers live next to it) so that an HD map type can share it later.
+It also holds the physical limits every map reader and ``validate`` check (ARCHITECTURE.md "Errors
+and safety"): a value beyond them cannot be a real road, so it is refused, never clipped.
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ import numpy as np
 
 from src.maps.components import UnionFind
 from src.maps.errors import MapFormatError
+
+MAX_LANES = 16            # ours: lanes of one way (all directions); the widest real roads carry about 14
+MAX_SPEED_KMH = 200.0     # ours: above every posted limit (the highest are 160 km/h); 'none' is no limit
+MAX_ABS_COORD_M = 1e7     # ours: local-frame metres; a UTM zone is < 1e6 m wide, so beyond this is a unit or parse error
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,17 @@ class SDMap:
             p = np.asarray(e.polyline)
             if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not np.all(np.isfinite(p)):
                 raise MapFormatError(f"{where}: edge {e.id} polyline has shape {p.shape}; expected finite (N>=2, 2)")
+            if np.abs(p).max() > MAX_ABS_COORD_M:
+                raise MapFormatError(f"{where}: edge {e.id} polyline reaches {np.abs(p).max():.3g} m; expected local "
+                                     f"coordinates within +-{MAX_ABS_COORD_M:g} m")
+            for name in ("lanes_forward", "lanes_backward"):
+                n = getattr(e, name)
+                if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= MAX_LANES:
+                    raise MapFormatError(f"{where}: edge {e.id} {name} = {n!r}; expected an integer 0..{MAX_LANES}")
+            v = e.speed_limit_mps
+            if v is not None and not (np.isfinite(v) and 0.0 < v <= MAX_SPEED_KMH / 3.6):
+                raise MapFormatError(f"{where}: edge {e.id} speed_limit_mps = {v!r}; expected None or "
+                                     f"0 < v <= {MAX_SPEED_KMH / 3.6:.1f} m/s ({MAX_SPEED_KMH:g} km/h)")
 
     # ---- queries ---------------------------------------------------------------------------
     def edge(self, edge_id: int) -> SDEdge:

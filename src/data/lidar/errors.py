@@ -14,8 +14,11 @@ class LidarFormatError(MapliteError, ValueError):
 
 def record_count(path: Path, record_bytes: int, what: str, expected: str) -> int:
     """Records in the binary file ``path`` of ``record_bytes`` each; LidarFormatError when the file
-    is missing (``what`` names it) or its size is not a whole number of records (``expected`` says
-    what a record is)."""
+    is missing or a directory (``what`` names it) or its size is not a whole number of records
+    (``expected`` says what a record is)."""
+    path = Path(path)
+    if path.is_dir():
+        raise LidarFormatError(f"{path}: is a directory, not a {what} (expected {expected})")
     if not path.is_file():
         raise LidarFormatError(f"{path}: {what} not found")
     size = path.stat().st_size

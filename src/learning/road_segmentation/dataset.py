@@ -9,6 +9,7 @@ random subset of a scan's points each time it is read, which keeps CPU steps sho
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -23,18 +24,60 @@ from src.runtime.maplite.perception.road_features import road_features
 
 
 SPLIT_FILE = "split.csv"   # scan,split,kind rows of the lidar world (src.sim.lidar.dataset)
+SPLITS = ("train", "val", "test")
 
 
 def read_split(root: str | Path, split: str) -> list[str]:
-    """Scan names of ``split`` in ``root/split.csv``."""
+    """Scan names of ``split`` in ``root/split.csv``.
+
+    LidarFormatError names the file (and the line) for a missing file or a directory, bytes that
+    are not UTF-8, a last line without its line end (a cut file), a header without ``scan`` and
+    ``split``, a row with fewer or more fields than the header, a split other than train / val /
+    test, a scan name that is empty or a path (it names ``scans/<name>.pcd``), a scan listed
+    twice, and a file with no rows."""
     path = Path(root) / SPLIT_FILE
+    if path.is_dir():
+        raise LidarFormatError(f"{path}: is a directory, not the split file (expected scan,split,kind rows)")
     if not path.is_file():
         raise LidarFormatError(f"{path}: split file not found (run `python simulate.py world=lidar`)")
-    with open(path, newline="") as fp:
-        rows = list(csv.DictReader(fp))
-    if rows and not {"scan", "split"} <= set(rows[0]):
-        raise LidarFormatError(f"{path}: header {list(rows[0])}, expected scan,split,kind")
-    return [r["scan"] for r in rows if r["split"] == split]
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise LidarFormatError(f"{path}: not UTF-8 text ({exc}); expected scan,split,kind rows") from exc
+    except OSError as exc:
+        raise LidarFormatError(f"{path}: cannot be read ({exc}); expected scan,split,kind rows") from exc
+    if text and not text.endswith("\n"):
+        raise LidarFormatError(f"{path}: the last line has no line end (a cut file?); expected scan,split,kind "
+                               "rows, each ending in a newline as the world writes them")
+    try:
+        reader = csv.DictReader(io.StringIO(text, newline=""))
+        header = reader.fieldnames
+        rows = [(reader.line_num, r) for r in reader]
+    except csv.Error as exc:
+        raise LidarFormatError(f"{path}: not a readable CSV file ({exc}); expected scan,split,kind rows") from exc
+    if header is None:
+        raise LidarFormatError(f"{path}: empty file; expected a scan,split,kind header and rows")
+    if not {"scan", "split"} <= set(header):
+        raise LidarFormatError(f"{path}: header {header}, expected scan,split,kind")
+    if not rows:
+        raise LidarFormatError(f"{path}: no scans after the header; expected scan,split,kind rows")
+    names, seen = [], set()
+    for line, r in rows:
+        name, which = r.get("scan"), r.get("split")
+        if name is None or which is None or None in r:   # DictReader files extra fields under None
+            n = sum(v is not None for k, v in r.items() if k is not None) + len(r.get(None) or [])
+            raise LidarFormatError(f"{path}: line {line}: {n} fields for the header's {len(header)}; "
+                                   "expected scan,split,kind")
+        if which not in SPLITS:
+            raise LidarFormatError(f"{path}: line {line}: split {which!r}; expected one of {list(SPLITS)}")
+        if not name or name != Path(name).name or name in (".", ".."):
+            raise LidarFormatError(f"{path}: line {line}: scan {name!r}; expected a file name stem such as 000123")
+        if name in seen:
+            raise LidarFormatError(f"{path}: line {line}: scan {name!r} listed twice; expected each scan once")
+        seen.add(name)
+        if which == split:
+            names.append(name)
+    return names
 
 
 def scan_to_item(scan: Scan, window: tuple[int, int]) -> dict[str, torch.Tensor]:
