@@ -41,6 +41,7 @@ from src.learning.onnx_export import export_onnx
 from src.runtime.maplite2.segmentation.decision import decide, fit_class_log_bias
 from src.runtime.maplite2.segmentation.segmenter import BevSegmenter, no_data
 from src.learning.torch_threads import torch_threads
+from src.utils.atomic import atomic_write_text
 from src.utils.config import from_mapping
 from src.utils.paths import display_path
 
@@ -324,7 +325,7 @@ def _run(b: BevBenchmarkParams) -> dict:
     if calibration:
         result["calibrated"] = {**calibration, **_scored(extra["calibrated"])}
     result["intersection_by_depth"] = depth.report()
-    (out_dir / "bev_segmentation.json").write_text(json.dumps(result, indent=2) + "\n")
+    atomic_write_text(out_dir / "bev_segmentation.json", json.dumps(result, indent=2) + "\n")
 
     confusion_figure(out_dir / "bev_segmentation_confusion.png", conf,
                      f"BEV segmentation, held-out map {held.name}\n({n - skipped} frames): "

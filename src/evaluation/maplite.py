@@ -36,6 +36,7 @@ from src.sim.maplite.closed_loop import (
     start_pose_towards,
 )
 from src.sim.maplite.generate import load_scenario, plot_run, single_thread
+from src.utils.atomic import atomic_write_text
 from src.utils.config import from_mapping
 from src.utils.paths import display_path
 
@@ -264,7 +265,7 @@ def run_benchmark(cfg_dict: dict | None = None, **kwargs) -> dict:
     report["config"] = {k: getattr(bench, k) for k in ("seed", "route_length", "route_min_intersections", "random_km",
                                                     "full_replan_latency_s", "fast_update_latency_s",
                                                     "perception_latency_s")}
-    out.write_text(json.dumps(report, indent=2, default=float))
+    atomic_write_text(out, json.dumps(report, indent=2, default=float))
     _write_table(report, out.with_suffix(".md"))
     return report
 
@@ -288,4 +289,4 @@ def _write_table(report: dict, path: Path) -> None:
                 lines.append(f"- seed offset +{o}: {r['km']:.1f} km, {r['intersections']} intersections, "
                              f"{r['interventions']} interventions, {r['goals_reached']} goals reached, "
                              f"{r['goals_failed']} given up")
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")

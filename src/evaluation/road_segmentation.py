@@ -35,6 +35,7 @@ from src.learning.onnx_export import export_onnx
 from src.learning.road_segmentation.module import RoadNetModule, RoadSVMModule
 from src.runtime.maplite.perception.road_segmenter import RoadSegmenter
 from src.learning.torch_threads import torch_threads
+from src.utils.atomic import atomic_write_text
 from src.utils.config import from_mapping
 
 console = Console()
@@ -222,8 +223,8 @@ def _run(b: RoadBenchmarkParams) -> dict:
     keys = ("precision", "recall", "f1", "accuracy", "runtime_s")
     compact = {s: {n: {k: round(float(m[k]), 4 if k != "runtime_s" else 5) for k in keys} for n, m in r.items()}
                for s, r in results.items()}
-    (out_dir / "road_segmentation.json").write_text(json.dumps(compact, indent=2) + "\n")
-    (out_dir / "road_segmentation.md").write_text(_markdown(results))
+    atomic_write_text(out_dir / "road_segmentation.json", json.dumps(compact, indent=2) + "\n")
+    atomic_write_text(out_dir / "road_segmentation.md", _markdown(results))
     for split in SPLITS:
         table = RichTable(title=f"road segmentation: {split}")
         for col in ("model", *keys):

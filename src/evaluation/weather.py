@@ -40,6 +40,7 @@ from src.data.grounded.challenges import localization_in_weather_pairs
 from src.data.grounded.reader import GroundedDataset
 from src.evaluation.metrics import grounded as benchmarks
 from src.runtime.lgpr.fusion import Odometry
+from src.utils.atomic import atomic_write_text
 from src.utils.paths import display_path
 
 CONFIG_FILE = "configs/benchmark/weather.yaml"
@@ -249,8 +250,8 @@ def run_weather_benchmark(*, name, routes, target_weathers, run_ids, every, max_
             "mean_error": [float(wp[bins == i, 1].mean()) if np.any(bins == i) else None for i in range(len(edges) - 1)],
             "n": [int(np.sum(bins == i)) for i in range(len(edges) - 1)]}
 
-    (out_dir / "weather.json").write_text(json.dumps(result, indent=2))
-    (out_dir / "weather_table.md").write_text(_table(result, weathers))
+    atomic_write_text(out_dir / "weather.json", json.dumps(result, indent=2))
+    atomic_write_text(out_dir / "weather_table.md", _table(result, weathers))
     if b.get("plots", True):
         _plots(out_dir, weathers, hist, traj, window_pos)
     print((out_dir / "weather_table.md").read_text())

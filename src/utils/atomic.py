@@ -47,3 +47,14 @@ def atomic_write_bytes(path: Path | str, data: bytes) -> None:
 def atomic_write_text(path: Path | str, text: str, encoding: str = "utf-8") -> None:
     """Write ``text`` to ``path`` atomically."""
     atomic_write_bytes(path, text.encode(encoding))
+
+
+def publish(tmp: Path | str, path: Path | str) -> None:
+    """Flush ``tmp`` (a complete file written by a library under its own name, beside ``path``)
+    to disk and rename it over ``path``: the last step of ``atomic_open`` for such writers."""
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)

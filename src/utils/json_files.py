@@ -15,12 +15,20 @@ from pathlib import Path
 def read_json_file(path, error: type[Exception], expected: str, missing_hint: str = ""):
     """Parse ``path``; ``error`` names the file when it is missing or not JSON (``expected`` says what it should be)."""
     path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: is a directory; expected {expected} (a JSON file)")
     if not path.is_file():
         raise error(f"{path}: no such file (expected {expected}{'; ' + missing_hint if missing_hint else ''})")
     try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise error(f"{path}: not UTF-8 text (byte {err.start}); expected {expected}") from None
+    except json.JSONDecodeError as err:
         raise error(f"{path}: not JSON ({err}); expected {expected}") from None
+    except RecursionError:
+        raise error(f"{path}: JSON nested too deeply to be {expected}") from None
+    except OSError as err:
+        raise error(f"{path}: unreadable ({err.strerror or err}); expected {expected}") from None
 
 
 def check_header(data, where: str, fmt: str, version: int, error: type[Exception], version_note: str = "") -> None:

@@ -3,7 +3,7 @@
 One dataset is a folder of maps, each a stack of bird's-eye-view frames in the vehicle frame with
 six channels {I, Z, R, G, B, SDT} and per-cell labels {background, road, intersection, lane_line}::
 
-    <root>/manifest.json        written last, atomically (tmp + os.replace)
+    <root>/manifest.json        written last, atomically (src.utils.atomic: tmp + fsync + os.replace)
     <root>/<map>/bev.npy        (n, 6, H, W) float16, NaN where no sensor data (SDT never NaN)
     <root>/<map>/labels.npy     (n, H, W) uint8 in {0..3}, 255 where the BEV has no data
     <root>/<map>/poses.csv      frame,timestamp,x,y,yaw (vehicle pose in the map's local frame)
@@ -11,21 +11,26 @@ six channels {I, Z, R, G, B, SDT} and per-cell labels {background, road, interse
 Grid convention: vehicle at the grid centre, x forward, y left; row 0 is farthest forward,
 column 0 farthest left. A folder without manifest.json is an incomplete dataset: the writer
 removes an old manifest before it rewrites anything and writes the new one only in
-``finalize``, so an interrupted run never looks complete.
+``finalize``, so an interrupted run never looks complete; every array and pose file is itself
+written atomically. The reader refuses arrays whose file size disagrees with their header (a
+truncated copy), non-finite or non-positive resolutions, and non-finite poses.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
-import os
+import math
 import re
+import tokenize
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
+from src.utils.atomic import atomic_open, atomic_write_text
 from src.utils.errors import MapliteError
 
 FORMAT = "maplite-bev"
@@ -37,6 +42,11 @@ SPLITS = ("train", "val", "heldout")
 POSE_FIELDS = ("frame", "timestamp", "x", "y", "yaw")
 MANIFEST = "manifest.json"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+_MAX_METRES = 1e4   # ours: a BEV cell or SDT clip beyond 10 km is not a BEV grid
+_MAX_COORD = 1e7    # ours: local-frame poses beyond 10,000 km are garbage
+# what np.load raises on a damaged .npy (its header is a tokenized, evaluated dict literal)
+_NPY_ERRORS = (ValueError, OSError, SyntaxError, TypeError, EOFError, KeyError, tokenize.TokenError, RecursionError,
+               MemoryError)
 
 
 class BevFormatError(MapliteError, ValueError):
@@ -67,7 +77,7 @@ class BevDatasetWriter:
         self.shape = (int(shape[0]), int(shape[1]))
         if min(self.shape) <= 0:
             raise ValueError(f"BevDatasetWriter: shape {shape}, expected [H, W] positive")
-        if resolution_m <= 0 or sdt_clip_m <= 0:
+        if not (math.isfinite(resolution_m) and math.isfinite(sdt_clip_m)) or resolution_m <= 0 or sdt_clip_m <= 0:
             raise ValueError(f"BevDatasetWriter: resolution_m={resolution_m}, sdt_clip_m={sdt_clip_m}; expected > 0")
         self.resolution_m, self.sdt_clip_m = float(resolution_m), float(sdt_clip_m)
         self.generator = dict(generator or {})
@@ -112,6 +122,9 @@ class BevDatasetWriter:
         bad = (labels >= len(CLASSES)) & (labels != IGNORE_INDEX)
         if bad.any() or (labels < 0).any():
             raise ValueError(f"map {name!r} frame {len(m.poses)}: labels outside {{0..{len(CLASSES) - 1}, {IGNORE_INDEX}}}")
+        if not np.isfinite([timestamp, x, y, yaw]).all():
+            raise ValueError(f"map {name!r} frame {len(m.poses)}: pose (t, x, y, yaw) = {(timestamp, x, y, yaw)}; "
+                             "expected finite numbers")
         m.bev_raw.write(np.ascontiguousarray(bev, dtype="<f2").tobytes())
         m.label_raw.write(np.ascontiguousarray(labels, dtype=np.uint8).tobytes())
         m.poses.append((len(m.poses), float(timestamp), float(x), float(y), float(yaw)))
@@ -128,13 +141,11 @@ class BevDatasetWriter:
         n, (h, w) = len(m.poses), self.shape
         _raw_to_npy(folder / "bev.f16.partial", folder / "bev.npy", np.dtype("<f2"), (n, len(CHANNELS), h, w))
         _raw_to_npy(folder / "labels.u8.partial", folder / "labels.npy", np.dtype(np.uint8), (n, h, w))
-        tmp = folder / "poses.csv.tmp"
-        with open(tmp, "w", newline="") as f:
+        with atomic_open(folder / "poses.csv", "w", newline="") as f:
             out = csv.writer(f)
             out.writerow(POSE_FIELDS)
             for frame, t, x, y, yaw in m.poses:
                 out.writerow([frame, repr(t), repr(x), repr(y), repr(yaw)])
-        os.replace(tmp, folder / "poses.csv")
         self._done[name] = {"source": m.source, "frames": n, "split": m.split}
 
     def write_map(self, name: str, bev: np.ndarray, labels: np.ndarray, poses: Iterable, source: str,
@@ -158,9 +169,7 @@ class BevDatasetWriter:
                     "ignore_index": IGNORE_INDEX, "resolution_m": self.resolution_m, "shape": list(self.shape),
                     "sdt_clip_m": self.sdt_clip_m, "maps": self._done, "generator": self.generator}
         path = self.root / MANIFEST
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(manifest, indent=2))
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps(manifest, indent=2, allow_nan=False))
         self.finalized = True
         return path
 
@@ -181,14 +190,12 @@ class BevDatasetWriter:
 
 
 def _raw_to_npy(raw: Path, out: Path, dtype: np.dtype, shape: tuple[int, ...]) -> None:
-    tmp = out.with_suffix(".npy.tmp")
-    with open(tmp, "wb") as f:
+    with atomic_open(out, "wb") as f:
         np.lib.format.write_array_header_1_0(f, {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
                                                  "shape": shape})
         with open(raw, "rb") as src:
             while chunk := src.read(1 << 24):
                 f.write(chunk)
-    os.replace(tmp, out)
     raw.unlink()
 
 
@@ -250,13 +257,17 @@ def _field(path: Path, manifest: dict, key: str, kind, what: str):
 def read_manifest(root: str | Path) -> dict:
     """Parse and check ``<root>/manifest.json`` (not the arrays)."""
     path = Path(root) / MANIFEST
+    if path.is_dir():
+        raise BevFormatError(f"{path}: is a directory; expected the maplite-bev manifest JSON file")
     if not path.is_file():
         raise BevFormatError(f"{path}: no manifest; the BEV dataset is missing or incomplete "
                              "(run `python simulate.py world=bev`)")
     try:
-        manifest = json.loads(path.read_text())
+        manifest = json.loads(path.read_bytes().decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BevFormatError(f"{path}: not valid JSON ({e}); expected the maplite-bev manifest") from e
+        raise BevFormatError(f"{path}: not valid JSON in UTF-8 ({e}); expected the maplite-bev manifest") from None
+    except OSError as e:
+        raise BevFormatError(f"{path}: unreadable ({e.strerror or e}); expected the maplite-bev manifest") from None
     if not isinstance(manifest, dict):
         raise BevFormatError(f"{path}: top level is {type(manifest).__name__}; expected a JSON object")
     if manifest.get("format") != FORMAT:
@@ -269,8 +280,10 @@ def read_manifest(root: str | Path) -> dict:
             raise BevFormatError(f"{path}: field '{key}' is {v!r}; expected a list of names")
     _field(path, manifest, "ignore_index", int, "an integer label (255)")
     for key in ("resolution_m", "sdt_clip_m"):
-        if _field(path, manifest, key, (int, float), "a positive number (metres)") <= 0:
-            raise BevFormatError(f"{path}: field '{key}' is {manifest[key]!r}; expected a positive number (metres)")
+        value = _field(path, manifest, key, (int, float), "a positive number (metres)")
+        if not 0 < value <= _MAX_METRES:  # also false for NaN
+            raise BevFormatError(f"{path}: field '{key}' is {manifest[key]!r}; expected a finite positive number "
+                                 f"of metres, at most {_MAX_METRES:g}")
     shape = _field(path, manifest, "shape", list, "[H, W] positive integers")
     if len(shape) != 2 or not all(isinstance(s, int) and not isinstance(s, bool) and s > 0 for s in shape):
         raise BevFormatError(f"{path}: field 'shape' is {shape!r}; expected [H, W] positive integers")
@@ -298,20 +311,31 @@ def _load_array(path: Path, dtype: np.dtype, shape: tuple[int, ...], mmap: bool)
         raise BevFormatError(f"{path}: missing; expected a {dtype} array of shape {shape}")
     try:
         arr = np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
-    except (ValueError, OSError) as e:
-        raise BevFormatError(f"{path}: not a readable .npy file ({e}); expected {dtype} {shape}") from e
+    except _NPY_ERRORS as e:
+        raise BevFormatError(f"{path}: not a readable .npy file ({type(e).__name__}: {e}); expected {dtype} {shape}") from None
     if arr.dtype != dtype:
         raise BevFormatError(f"{path}: dtype {arr.dtype}; expected {dtype}")
     if arr.shape != shape:
         raise BevFormatError(f"{path}: shape {arr.shape}; expected {shape} (from manifest.json)")
+    if isinstance(arr, np.memmap):
+        size, want = path.stat().st_size, arr.offset + arr.nbytes
+        if size != want:
+            raise BevFormatError(f"{path}: {size} bytes, {'truncated' if size < want else 'longer than its header says'}"
+                                 f"; expected {want} bytes for {dtype} {shape}")
     return arr
 
 
 def _read_poses(path: Path, n: int) -> dict[str, np.ndarray]:
     if not path.is_file():
-        raise BevFormatError(f"{path}: missing; expected a CSV with header {','.join(POSE_FIELDS)}")
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+        raise BevFormatError(f"{path}: {'is a directory' if path.is_dir() else 'missing'}; "
+                             f"expected a CSV with header {','.join(POSE_FIELDS)}")
+    try:
+        rows = list(csv.reader(io.StringIO(path.read_bytes().decode("utf-8"), newline="")))
+    except UnicodeDecodeError as e:
+        raise BevFormatError(f"{path}: not UTF-8 text (byte {e.start}); expected a CSV with header "
+                             f"{','.join(POSE_FIELDS)}") from None
+    except (OSError, csv.Error) as e:
+        raise BevFormatError(f"{path}: unreadable ({e}); expected a CSV with header {','.join(POSE_FIELDS)}") from None
     if not rows or tuple(rows[0]) != POSE_FIELDS:
         raise BevFormatError(f"{path}: header {rows[0] if rows else None}; expected {','.join(POSE_FIELDS)}")
     body = rows[1:]
@@ -323,6 +347,12 @@ def _read_poses(path: Path, n: int) -> dict[str, np.ndarray]:
         raise BevFormatError(f"{path}: a row is not {len(POSE_FIELDS)} numbers ({e})") from e
     if not np.array_equal(values[:, 0], np.arange(n)):
         raise BevFormatError(f"{path}: field 'frame' is not 0..{n - 1} in order")
+    for i, key in enumerate(POSE_FIELDS[1:], 1):
+        bad = ~np.isfinite(values[:, i]) | (np.abs(values[:, i]) > (_MAX_COORD if key in ("x", "y") else 1e12))
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise BevFormatError(f"{path}: line {row + 2} field '{key}' is {values[row, i]!r}; expected a finite "
+                                 f"{'coordinate within ' + format(_MAX_COORD, 'g') + ' m' if key in ('x', 'y') else 'number'}")
     out = {k: values[:, i] for i, k in enumerate(POSE_FIELDS)}
     out["frame"] = out["frame"].astype(np.int64)
     return out

@@ -9,6 +9,13 @@ written; a run whose context raised leaves nothing behind. runs.csv and calibrat
 written via a temporary file + ``os.replace``. Several processes may write different runs into
 the same root concurrently; only one process should write runs.csv. A killed process can leave a
 ``.run_XXXX.partial-*`` directory; readers never look at it and it is safe to delete.
+
+``overwrite=True`` publishes in two renames (old run -> ``.run_XXXX.old-*``, new -> ``run_XXXX``).
+A process killed between them would leave the run missing, so ``recover_interrupted_runs`` (run
+by ``GroundedWriter``, ``RunWriter`` and ``pack_run`` on every open) puts the ``.old-*`` copy back
+when the run is missing, deletes it when the new run made it, and discards the ``.partial-*``
+directories of dead writers. The directory names carry the writer's process id; a live writer's
+directories are never touched.
 """
 
 from __future__ import annotations
@@ -16,8 +23,10 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 import shutil
 import uuid
+import warnings
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -63,6 +72,63 @@ def runs_csv_bytes(infos: Sequence[RunInfo]) -> bytes:
     return buf.getvalue().encode()
 
 
+_WORK_DIR = re.compile(r"^\.(?P<run>[^/]+)\.(?P<kind>partial|old)-(?P<pid>\d+)-[0-9a-f]+$")
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def recover_interrupted_runs(root: Path | str) -> list[str]:
+    """Finish what a killed writer left under ``root/runs``; returns what was done, one line each.
+
+    A ``.run_XXXX.old-*`` directory of a dead writer is renamed back to ``run_XXXX`` when that run
+    is missing (killed between the two renames of ``overwrite=True``), else deleted (killed after
+    the new run was published). A dead writer's ``.run_XXXX.partial-*`` is deleted: it was never
+    published. A read-only dataset is left as it is (with a warning).
+    """
+    runs = Path(root) / layout.RUNS_DIR
+    if not runs.is_dir():
+        return []
+    found = []
+    for d in runs.iterdir():
+        m = _WORK_DIR.match(d.name)
+        if m and d.is_dir() and not _pid_alive(int(m["pid"])):
+            found.append((m["kind"], m["run"], d))
+    done: list[str] = []
+    # olds first, newest first: the newest old copy is the last complete version of its run
+    found.sort(key=lambda f: (f[0] != "old", -_mtime(f[2])))
+    for kind, run, d in found:
+        final = runs / run
+        try:
+            if kind == "old" and not final.exists():
+                os.replace(d, final)
+                done.append(f"restored {final} from {d.name}")
+            else:
+                shutil.rmtree(d)
+                done.append(f"removed {d}")
+        except FileNotFoundError:  # another process recovered it first
+            continue
+        except OSError as err:
+            warnings.warn(f"{d}: left by an interrupted writer and not recoverable here ({err})", stacklevel=2)
+    return done
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
 class GroundedWriter:
     """Writer for one dataset root (creates ``root/runs`` and ``root/calibration``)."""
 
@@ -70,6 +136,7 @@ class GroundedWriter:
         self.root = Path(root)
         (self.root / layout.RUNS_DIR).mkdir(parents=True, exist_ok=True)
         (self.root / layout.CALIBRATION_DIR).mkdir(parents=True, exist_ok=True)
+        recover_interrupted_runs(self.root)
 
     # -- calibration (thesis 6.5.4) ---------------------------------------------------------
     def write_calibration(self, extrinsics: Mapping[str, tuple], camera_intrinsic: dict | None = None,
@@ -159,6 +226,7 @@ class RunWriter:
     def __init__(self, root: Path, info: RunInfo, overwrite: bool):
         self.info = info
         self.final_dir = layout.run_path(root, info.run_id)
+        recover_interrupted_runs(root)
         if self.final_dir.exists() and not overwrite:
             raise FileExistsError(f"{self.final_dir} already exists; pass overwrite=True to replace it")
         self.overwrite = overwrite
@@ -263,14 +331,16 @@ class RunWriter:
 
     def write_lidar(self, frame_id, timestamp, points) -> None:
         """Store a (P, 4) x, y, z, intensity scan as binary PCD frames/{frame_id}.pcd."""
-        from pypcd4 import PointCloud
+        from src.data.lidar.pcd import write_pcd
 
         pts = np.asarray(points)
         if pts.ndim != 2 or pts.shape[1] != 4:
             raise ValueError(f"write_lidar: points shape {pts.shape}, expected (P, 4) x, y, z, intensity")
         d = self._index_entry("lidar", frame_id, timestamp)
-        pc = PointCloud.from_points(pts.astype(np.float32), ("x", "y", "z", "intensity"), (np.float32,) * 4)
-        pc.save(d / f"{int(frame_id)}.pcd")
+        pts = pts.astype(np.float32)
+        # a plain write: the run directory is published by one rename (see the module docstring)
+        write_pcd(d / f"{int(frame_id)}.pcd", dict(zip(("x", "y", "z", "intensity"), pts.T)), len(pts), 1,
+                  atomic=False)
 
     # -- finalise ----------------------------------------------------------------------------
     def close(self) -> Path:

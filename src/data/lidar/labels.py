@@ -6,12 +6,12 @@ SemanticKITTI class ids), so one reader and one road mapping serve both (see ``s
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from src.data.lidar.errors import LidarFormatError, record_count
+from src.utils.atomic import atomic_write_bytes
 
 
 def read_label_file(path: str | Path, n_points: int) -> np.ndarray:
@@ -25,7 +25,4 @@ def read_label_file(path: str | Path, n_points: int) -> np.ndarray:
 
 def write_label_file(path: str | Path, semantic: np.ndarray) -> None:
     """Write uint32 labels (instance id 0) atomically."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    np.asarray(semantic, dtype="<u4").tofile(tmp)
-    os.replace(tmp, path)
+    atomic_write_bytes(Path(path), np.ascontiguousarray(semantic, dtype="<u4").tobytes())

@@ -97,7 +97,6 @@ def export_skl2onnx(model: LinearRoadSVM, path: str, metadata: dict | None = Non
     """Write the SVM as a skl2onnx graph on the expanded (N, 4 + n_lasers) features, with maplite metadata."""
     import json
 
-    import onnx
     from skl2onnx import convert_sklearn
     from skl2onnx.common.data_types import FloatTensorType
 
@@ -109,5 +108,7 @@ def export_skl2onnx(model: LinearRoadSVM, path: str, metadata: dict | None = Non
     for key, value in meta.items():
         entry = proto.metadata_props.add()
         entry.key, entry.value = METADATA_PREFIX + key, json.dumps(value)
-    onnx.save(proto, path)
+    from src.utils.atomic import atomic_write_bytes
+
+    atomic_write_bytes(path, proto.SerializeToString())  # the runtime never loads half a model
     return path

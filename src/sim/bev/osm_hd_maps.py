@@ -60,6 +60,7 @@ from src.maps.sd_map import SDMap, SDNode, resample_polyline
 from src.runtime.maplite2.hdmap.fit import PORT_MAX_FRAC
 from src.runtime.maplite2.hdmap.model import HDMapModel
 from src.runtime.maplite2.hdmap.prior import MapLitePrior
+from src.utils.atomic import atomic_write_text
 
 MANIFEST = "manifest.json"
 FORMAT, VERSION = "bev_osm_hd_maps", 1
@@ -379,9 +380,7 @@ def synthesise(root: str, sources: dict, prior: str, params: dict | None = None,
     manifest = {"settings": settings, "maps": maps, "seconds": round(time.time() - t0, 1),
                 "totals": {"maps": len(maps), "km": round(sum(m["km"] for m in maps), 3),
                            "hd_intersections": sum(m["hd_intersections"] for m in maps)}}
-    tmp = man_path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(manifest, indent=1))
-    tmp.replace(man_path)   # written last: a folder without it is incomplete
+    atomic_write_text(man_path, json.dumps(manifest, indent=1))   # written last: a folder without it is incomplete
     return {**manifest, "rewritten": True}
 
 

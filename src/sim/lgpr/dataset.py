@@ -35,6 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from src.data.grounded import layout
 from src.sim.lgpr.calibration import DayCalibration, DriftParams
+from src.utils.atomic import atomic_write_text
 from src.utils.config import as_plain, from_mapping
 from src.sim.lgpr.radar import RadarModel, RadarParams
 from src.sim.lgpr.routes import Route, RouteParams, default_routes, full_routes
@@ -179,9 +180,7 @@ def _read_json(path: Path):
 
 
 def _write_json(path: Path, doc) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(doc, indent=1, sort_keys=True))
 
 
 def _progress(total: int, enabled: bool):

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from dataclasses import asdict
 from multiprocessing import get_context
 from pathlib import Path
@@ -28,6 +27,7 @@ from src.data.lidar.pcd import write_scan_pcd
 from src.sim.lidar.scan import render_scan
 from src.sim.lidar.scene import SCENE_KINDS, SceneParams, draw_scene
 from src.sim.lidar.sensor import SensorParams, draw_lasers
+from src.utils.atomic import atomic_open, atomic_write_text
 from src.utils.config import from_mapping
 
 SPLITS = ("train", "val", "test")
@@ -83,12 +83,10 @@ def generate_dataset(root: str, n_train: int = 40, n_val: int = 10, n_test: int 
     else:
         for job in jobs:
             points += _render_one(job)[1]
-    tmp = root_p / "split.csv.tmp"
-    with open(tmp, "w", newline="") as fp:
+    with atomic_open(root_p / "split.csv", "w", newline="") as fp:
         writer = csv.writer(fp)
         writer.writerow(("scan", "split", "kind"))
         writer.writerows(rows)
-    os.replace(tmp, root_p / "split.csv")
-    manifest_path.write_text(json.dumps(manifest, indent=2))
+    atomic_write_text(manifest_path, json.dumps(manifest, indent=2))  # last: the completion marker
     return {"root": str(root_p), "scans": len(rows), **{f"{k}_scans": v for k, v in counts.items()},
             "mean_returned_points": round(points / max(len(rows), 1))}

@@ -22,6 +22,7 @@ from src.sim.maplite.closed_loop import RunLog, Scenario, SimParams, drive, rand
 from src.sim.maplite.sensors import SensorParams
 from src.sim.maplite.vehicle import VehicleParams
 from src.sim.maplite.world import WorldParams
+from src.utils.atomic import atomic_write_text
 from src.utils.config import from_mapping
 from src.utils.paths import display_path
 
@@ -103,7 +104,7 @@ def simulate_world(**cfg) -> dict:
                 goal_sampler=sampler, max_time=float(cfg.get("max_time", 1e9)))
     wall = time.perf_counter() - t0
     summary = {**log.summary(), "wall_s": round(wall, 1), "map": display_path(sc.map.source), "counts": log.counts}
-    (root / "maplite_sim.json").write_text(json.dumps(summary, indent=2, default=float))
+    atomic_write_text(root / "maplite_sim.json", json.dumps(summary, indent=2, default=float))
     plot_run(sc, log, root / "maplite_sim.png", f"MapLite closed loop: {summary['km']:.2f} km, "
              f"{summary['interventions']} interventions")
     return summary

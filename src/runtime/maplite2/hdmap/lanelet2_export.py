@@ -58,6 +58,7 @@ from src.geometry.polyline import rot90, unit
 from src.geometry.utm import utm_epsg, utm_to_lonlat
 from src.runtime.maplite2.hdmap.model import TYPES, HDMapModel, HDModelError
 from src.runtime.maplite2.hdmap.render import render
+from src.utils.atomic import publish
 from src.utils.errors import MapliteError
 
 STRAIGHT_DEG = 30.0                    # ours: heading change below which a connector is "straight"
@@ -459,7 +460,7 @@ def export_lanelet2(model: HDMapModel, path, theta=None, origin_latlon=None) -> 
             if not todo:
                 break
             rebuilt.update(todo)
-        os.replace(tmp, path)   # atomic: a reader never sees half a map
+        publish(tmp, path)   # fsync + rename: a reader never sees half a map
     finally:
         if tmp.exists():
             tmp.unlink()

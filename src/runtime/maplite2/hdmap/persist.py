@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from src.runtime.maplite2.hdmap.model import CORNER, KNOT_TYPES, PORT_TYPES, TYPES, HDMapModel
+from src.utils.atomic import atomic_write_text
 from src.utils.errors import MapliteError
 from src.utils.json_files import check_header, read_json_file
 
@@ -160,14 +161,11 @@ def save_posterior(model: HDMapModel, path, provenance: dict | None = None) -> P
     path = Path(path)
     if not path.parent.is_dir():
         raise PosteriorFormatError(f"{path}: folder {path.parent} does not exist; expected an existing output folder")
+    if not np.all(np.asarray(model.var) > 0):
+        raise PosteriorFormatError(f"{path}: field 'var' has min {float(np.min(model.var))}; expected positive "
+                                   "variances (load_posterior refuses anything else, so it is not written)")
     data = posterior_to_json(model, provenance)
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_text(json.dumps(data, separators=(",", ":")))
-        tmp.replace(path)     # a reader never sees half a posterior
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    atomic_write_text(path, json.dumps(data, separators=(",", ":"), allow_nan=False))  # never half a posterior
     return path
 
 

@@ -68,6 +68,7 @@ from src.runtime.maplite2.hdmap.model import (
     check_corner_round,
     lane_count_known,
 )
+from src.utils.atomic import atomic_write_text
 from src.utils.errors import MapliteError
 from src.utils.json_files import check_header, read_json_file
 
@@ -228,9 +229,7 @@ class MapLitePrior:
     def save(self, path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(json.dumps(self.to_json(), indent=1))
-        tmp.replace(path)   # atomic: a reader never sees half a prior
+        atomic_write_text(path, json.dumps(self.to_json(), indent=1))   # a reader never sees half a prior
         return path
 
     @classmethod
