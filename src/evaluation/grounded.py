@@ -37,6 +37,7 @@ from src.data.grounded.errors import GroundedFormatError
 from src.data.grounded.layout import LGPR_GPS_COLUMNS
 from src.data.grounded.reader import GroundedDataset
 from src.evaluation.metrics import grounded as benchmarks
+from src.utils.atomic import atomic_write_text
 from src.utils.paths import display_path
 
 ESTIMATE_COLUMNS = ("timestamp", "x", "y", "yaw")
@@ -158,7 +159,7 @@ def score_challenge(name: str, dataset: GroundedDataset, pairs, metric, estimato
 
     out = Path(output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2))
+    atomic_write_text(out, json.dumps(report, indent=2))
     _print(name, estimator, summary)
     console.print(f"written {out}")
     return report

@@ -60,6 +60,7 @@ from src.runtime.maplite2.hdmap.estimator import HDMapEstimator, HDMapEstimatorP
 from src.runtime.maplite2.hdmap.model import HDMapModel, nominal_layout
 from src.runtime.maplite2.hdmap.prior import MapLitePrior
 from src.runtime.maplite2.hdmap.render import render
+from src.utils.atomic import atomic_write_text
 from src.utils.config import from_mapping
 from src.utils.paths import display_path
 
@@ -366,8 +367,8 @@ def _run(b: HDMapBenchmarkParams) -> dict:
         "thesis": THESIS})
     out_dir = Path(b.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "hdmap.json").write_text(json.dumps(report, indent=2) + "\n")
-    (out_dir / "hdmap_table.md").write_text(table_markdown(report, rows))
+    atomic_write_text(out_dir / "hdmap.json", json.dumps(report, indent=2) + "\n")
+    atomic_write_text(out_dir / "hdmap_table.md", table_markdown(report, rows))
     figure(out_dir / "hdmap_fig4_6.png", figures[: int(b.figure_sequences)], contexts, labellers, dataset.resolution_m)
     _print(report, rows)
     console.print(f"written {out_dir / 'hdmap.json'}, hdmap_table.md, hdmap_fig4_6.png")

@@ -328,11 +328,11 @@ class RunReader:
         """(P, 4) float32 x, y, z, intensity in the Velodyne frame.
 
         NaN points (organised clouds mark non-returns so) pass; inf or coordinates beyond
-        ``layout.MAX_LIDAR_COORD_M`` do not. A cloud with fewer points than its header's POINTS
-        (a truncated file) is refused. Errors of the PCD parser come out as project errors: a
-        MapliteError as raised, anything else as a GroundedFormatError naming the file.
+        ``layout.MAX_LIDAR_COORD_M`` do not. The PCD reader (src/data/lidar/pcd.py) refuses a file
+        whose data does not match its header (truncated, padded, bad compressed sizes) with a
+        LidarFormatError naming the file; other parser errors come out as a GroundedFormatError.
         """
-        from pypcd4 import PointCloud
+        from src.data.lidar.pcd import read_pcd_points
 
         fid = self._frame_id(frame_id, "lidar")
         path = self._need("lidar") / "frames" / f"{fid}.pcd"
@@ -342,19 +342,11 @@ class RunReader:
         if not path.is_file():
             raise GroundedFormatError(path, "is not a regular file", expected=form)
         try:
-            pc = PointCloud.from_path(path)
-            missing = [f for f in ("x", "y", "z", "intensity") if f not in pc.fields]
-            if missing:
-                raise GroundedFormatError(path, f"PCD fields {pc.fields} lack {missing}", expected="fields x y z intensity")
-            declared = int(pc.metadata.points)
-            pts = np.asarray(pc.numpy(("x", "y", "z", "intensity")), dtype=np.float32).reshape(-1, 4)
+            pts = read_pcd_points(path, ("x", "y", "z", "intensity"))
         except MapliteError:
             raise
-        except Exception as e:  # noqa: BLE001 - pypcd4 raises assorted types (ValueError, struct/lzf/Unicode errors)
+        except Exception as e:  # noqa: BLE001 - numpy / lzf decoding raise assorted types
             raise GroundedFormatError(path, f"unreadable PCD ({type(e).__name__}: {e})", expected=form) from None
-        if len(pts) != declared:
-            raise GroundedFormatError(path, f"{len(pts)} points but the header declares {declared} (truncated file?)",
-                                      field="POINTS", expected="as many points as POINTS")
         xyz = pts[:, :3]
         bad = np.isinf(pts).any(axis=1) | (np.abs(np.nan_to_num(xyz)) > layout.MAX_LIDAR_COORD_M).any(axis=1)
         if bad.any():
