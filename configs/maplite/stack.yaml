@@ -9,6 +9,8 @@ max_steer: 0.55              # ours: Prius-like road-wheel limit (rad)
 alpha: 0.1                   # 5.5.2: speed law alpha
 recalculate_threshold: 8.0   # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
 goal_tolerance: 30.0         # ours: goals farther than this from the graph are rejected
+start_tolerance: 50.0        # ours: a registered pose farther than this from the graph is a lost localization
+                             # (status 'localization_lost', not 'no_route'); no route is planned from it
 max_turn_deg: 135.0          # ours: no junction turn sharper than this anywhere on a route (A* over directed
                              # edges; 6 of the benchmark map's 531 junction turns; seed 0 departed at a 160 deg one)
 degraded_speed: 3.0          # ours: speed cap while coasting on odometry / off the segmented road

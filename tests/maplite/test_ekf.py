@@ -100,12 +100,13 @@ def test_real_bag_fusion_beats_wheel_odometry():
 
 
 def test_gating_cannot_lock_a_sensor_out():
+    """No forced acceptance: a run of rejected readings that agree with each other resets the speed."""
     f = drive(make_local_ekf(), 6.0, 0.0, 3.0)
     t = f.t
     for _ in range(30):                      # the car stopped hard: wheel speed 0 from now on
         t += 0.02
         f.update_wheel_speed(t, 0.0)
-    assert f.stats["forced"] >= 1 and abs(f.x[VX]) < 0.5
+    assert f.stats["cluster_resets"] >= 1 and abs(f.x[VX]) < 0.5
 
 
 def test_reset_position_takes_a_far_fix_and_cannot_be_undone():

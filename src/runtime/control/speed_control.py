@@ -10,6 +10,9 @@ that keeps, over that horizon,
   3) deceleration <= a_decel          (v(0)^2 <= v_lim(s)^2 + 2 a_decel s for every s ahead),
   4) centripetal acceleration <= a_lat (v_lim(s) = sqrt(a_lat / |kappa(s)|)).
 A stop at distance s_stop (goal, end of path) is the limit v_lim(s_stop) = 0.
+
+Faults (ours): a non-finite measured speed or time step holds the last set-point's base, a
+non-finite stop distance is a stop here, and a non-finite path or set-point gives 0 (stop).
 """
 
 from __future__ import annotations
@@ -76,13 +79,21 @@ class DynamicSpeedController:
 
     def command(self, path_vehicle: np.ndarray, v_now: float, dt: float, s_stop: float | None = None) -> float:
         """Speed set-point; 0 when there is no path."""
-        if path_vehicle is None or len(path_vehicle) < 2:
+        if path_vehicle is None or len(path_vehicle) < 2 or not np.all(np.isfinite(path_vehicle)):
             self.last = 0.0
             return 0.0
+        if not np.isfinite(v_now):
+            v_now = self.last
+        if not (np.isfinite(dt) and dt > 0):
+            dt = 0.0
+        if s_stop is not None and not np.isfinite(s_stop):
+            s_stop = 0.0
         s, kappa = simulate_pure_pursuit(path_vehicle, self.pursuit, self.lim.horizon, self.lim.step)
         v = self.max_speed(s, self.limit_profile(s, kappa, s_stop))
         if s_stop is not None:
             v = min(v, float(np.sqrt(2.0 * self.lim.a_decel * max(s_stop, 0.0))))
         base = max(self.last, min(v_now, self.lim.v_max))
         self.last = float(max(min(v, base + self.lim.a_accel * dt), 0.0))
+        if not np.isfinite(self.last):
+            self.last = 0.0
         return self.last

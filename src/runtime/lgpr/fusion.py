@@ -18,6 +18,9 @@ future.
 Beyond the thesis (ours): the global filter's Mahalanobis gate rejects fixes far from its
 prediction (a false correlation peak); when the localizer acquires its track from the GPS prior
 (at the start, or after the tracker declared it lost) the fix sets the global position ungated.
+A fix with a non-finite or out-of-range value is refused (``fuse`` returns False) and changes
+nothing; odometry samples with non-finite values are refused by the filters themselves
+(src.runtime.ekf). ``health(t)`` is the global filter's health, which the tracker acts on.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from src.geometry.rotations import yaw_from_quat
-from src.runtime.ekf import OMEGA, THESIS_PROCESS_NOISE, THETA, VX, make_global_ekf, make_local_ekf
+from src.runtime.ekf import OMEGA, STATE_BOUND, THESIS_PROCESS_NOISE, THETA, VX, X, Health, make_global_ekf, make_local_ekf
+from src.utils.config import ConfigError
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,17 @@ class FusionConfig:
     yaw_rate_std_rps: float = 0.005  # ours: gyro noise and bias
     imu_yaw_std_rad: float | None = 0.01  # ours: magnetometer yaw (5.4.3); None: the IMU gives no yaw
     gate_probability: float = 0.9999  # chi-square quantile of both filters' Mahalanobis gate
+
+    def __post_init__(self):
+        for name in ("fix_std_m", "fix_yaw_std_rad", "wheel_speed_std_mps", "speed_window_s", "yaw_rate_std_rps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise ConfigError(f"FusionConfig.{name}: {v!r}, expected a finite number > 0")
+        if self.imu_yaw_std_rad is not None and not (isinstance(self.imu_yaw_std_rad, (int, float))
+                                                     and np.isfinite(self.imu_yaw_std_rad) and self.imu_yaw_std_rad > 0):
+            raise ConfigError(f"FusionConfig.imu_yaw_std_rad: {self.imu_yaw_std_rad!r}, expected a finite number > 0 or None")
+        if not (isinstance(self.gate_probability, (int, float)) and 0 < self.gate_probability <= 1):
+            raise ConfigError(f"FusionConfig.gate_probability: {self.gate_probability!r}, expected a probability in (0, 1]")
 
 
 @dataclass(frozen=True)
@@ -71,7 +86,8 @@ class Odometry:
         """Forward speed at each encoder sample from the samples of the ``window_s`` before it:
         the slope at the newest sample of a least-squares parabola through the mean wheel
         distance (no lag under constant acceleration; a straight line through the window would
-        give the speed of its middle). Returns (times, speeds) from the first full window on."""
+        give the speed of its middle). Returns (times, speeds) from the first full window on; windows
+        without a usable speed (see below, or non-finite distances) are left out."""
         t, d = self.t_encoder, self.distance
         dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
         n = int(round(window_s / dt)) + 1 if dt > 0 else 0
@@ -80,9 +96,18 @@ class Odometry:
         win = np.lib.stride_tricks.sliding_window_view
         tau = win(t, n) - t[n - 1:, None]  # (K, n), <= 0
         dd = win(d, n) - d[n - 1:, None]
-        a = np.stack([np.ones_like(tau), tau, tau * tau], axis=-1)  # d = c0 + c1 tau + c2 tau^2
-        coef = np.linalg.solve(np.einsum("kni,knj->kij", a, a), np.einsum("kni,kn->ki", a, dd)[..., None])
-        return t[n - 1:], coef[:, 1, 0]
+        # ours: a window across a clock jump or a gap longer than 2 windows, with a non-finite or a
+        # backward time, or with fewer than 3 distinct times (no parabola) gives no speed
+        steps = np.diff(tau, axis=1)
+        ok = (np.all(np.isfinite(tau), axis=1) & np.all(steps >= 0, axis=1) & (np.sum(steps > 0, axis=1) >= 2)
+              & (-tau[:, 0] <= 2 * window_s))
+        a = np.stack([np.ones_like(tau[ok]), tau[ok], tau[ok] ** 2], axis=-1)  # d = c0 + c1 tau + c2 tau^2
+        v = np.full(tau.shape[0], np.nan)
+        if ok.any():
+            coef = np.linalg.solve(np.einsum("kni,knj->kij", a, a), np.einsum("kni,kn->ki", a, dd[ok])[..., None])
+            v[ok] = coef[:, 1, 0]
+        keep = np.isfinite(v)
+        return t[n - 1:][keep], v[keep]
 
     def measurements(self, speed_window_s: float) -> list:
         """Time-ordered (t, kind, values): 'speed' (x_dot,) and 'imu' (theta_dot, theta)."""
@@ -134,11 +159,17 @@ class DualEkf:
     def fuse(self, t: float, x: float, y: float, yaw: float, acquire: bool = False) -> bool:
         """An LGPR fix into the global filter; False when its gate rejects it. ``acquire``: the
         localizer (re-)acquired its track from the GPS prior, so the fix sets the position."""
+        if not (np.all(np.isfinite([t, x, y, yaw])) and abs(x) <= STATE_BOUND[X] and abs(y) <= STATE_BOUND[X]):
+            return False
         self.advance(t)
         c = self.cfg
         if acquire:
-            self.glob.predict_to(t)
-            self.glob.reset_position(x, y, c.fix_std_m ** 2)
+            if not self.glob.predict_to(t) or not self.glob.reset_position(x, y, c.fix_std_m ** 2):
+                return False
             self.glob.update(t, [yaw], [THETA], [c.fix_yaw_std_rad ** 2], "pose_fix")
             return True
         return self.glob.update_pose_fix(t, x, y, yaw, c.fix_std_m ** 2, c.fix_yaw_std_rad ** 2)
+
+    def health(self, t: float | None = None) -> Health:
+        """The global filter's health at ``t`` (src.runtime.ekf: ok / degraded / lost and why)."""
+        return self.glob.health_at(t)

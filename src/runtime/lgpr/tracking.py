@@ -27,6 +27,11 @@ Motion model, two ways (``fusion``):
 Gate (ours, both ways): with ``gate_m`` (along, lateral) a fix farther than that from the
 prediction while tracking is "no fix"; a fix found by a search (the sweep before had none) outside
 it starts a new track, whose velocity forgets the old fixes.
+
+Faults (ours, ARCHITECTURE.md "Errors and safety"): a fix with a non-finite pose (or a sweep at a
+non-finite time) is "no fix" and never enters the motion model. With fusion, a global EKF whose
+health (src.runtime.ekf) is 'lost' ends the track: the next sweep re-acquires from the GPS prior
+(``Prediction.reason`` and ``lost_reason`` say why), and its fix re-initialises the filter.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from src.geometry.angles import wrap_to_pi
+from src.runtime.ekf import STATE_BOUND, X
 from src.runtime.lgpr.fusion import DualEkf, FusionConfig, Odometry
 
 OK, NO_FIX = "ok", "no fix"
@@ -114,6 +120,7 @@ class Prediction:
     pose: np.ndarray
     source: str
     searching: bool
+    reason: str = ""   # why the prior is the GPS (lost track, EKF lost), or why it is unusable
 
 
 class Tracker:
@@ -133,18 +140,40 @@ class Tracker:
         self._rate, self._rate_known = 0.0, False
         self._prev_ok = False
         self._now: tuple[float, Prediction] | None = None
+        self.lost_reason = ""  # why the last prediction fell back to the GPS ('' while tracking)
 
     # -- per sweep ------------------------------------------------------------------------------
     def predict(self, t: float, gps_pose) -> Prediction:
         """The coarse pose of the sweep at ``t``; ``gps_pose`` is the LGPR unit's GPS (vehicle x, y, yaw)."""
         cfg = self.cfg
-        if self._last is not None and t - self._last[0] <= cfg.lost_after_s:
+        reason = ""
+        if self._last is None:
+            reason = "no track yet"
+        elif not np.isfinite(t):
+            reason = f"sweep time {t!r} is not finite"
+        elif t - self._last[0] > cfg.lost_after_s:
+            reason = f"no accepted fix for {t - self._last[0]:.3g} s"
+        elif self.ekf is not None:
+            health = self.ekf.health(t)
+            if health.lost:
+                reason = f"EKF lost: {health.reason}"
+        pose = None
+        if not reason:
             pose = self.ekf.predict(t) if self.ekf is not None else self._constant_velocity(t)
+            if not np.all(np.isfinite(pose)):
+                reason, pose = "the motion model's prediction is not finite", None
+        if pose is not None:
             pred = Prediction(pose, "track", not self._prev_ok)
         else:
+            if self._last is not None:
+                self._last = None      # the track ends here: the next accepted fix re-acquires
             self._hist.clear()
             self._yaw_hist.clear()
-            pred = Prediction(np.asarray(gps_pose, dtype=np.float64)[:3], "gps", True)
+            gps = np.asarray(gps_pose, dtype=np.float64).reshape(-1)[:3]
+            if gps.shape != (3,) or not np.all(np.isfinite(gps)):
+                reason += "; the GPS prior is not a finite (x, y, yaw)"
+            pred = Prediction(gps, "gps", True, reason)
+        self.lost_reason = reason
         self._now = (float(t), pred)
         return pred
 
@@ -156,6 +185,9 @@ class Tracker:
         t, pred = self._now
         self._now = None
         cfg = self.cfg
+        if fix.ok and not (np.isfinite(t) and np.all(np.isfinite(fix.pose))
+                           and abs(fix.x) <= STATE_BOUND[X] and abs(fix.y) <= STATE_BOUND[X]):
+            fix = fix.rejected("fix pose or sweep time not finite (or beyond any map coordinate)")
         if fix.ok and cfg.gate_m is not None and pred.source == "track" and _outside(fix.pose, pred.pose, cfg.gate_m):
             if pred.searching:
                 self._hist.clear()  # a searched fix away from the old track starts a new one

@@ -32,6 +32,17 @@ coast on odometry (counted) and slow to ``degraded_speed``; wheel-speed dropout 
 road -> slow down; the perceived road ending ahead (the goal point within ``road_end_distance``
 and short of the reference: a dead end the misplaced map leads into) -> stop before its end, counted;
 any exception inside a step -> stop command, recorded in ``faults``.
+
+Invalid sensor values (ours; ARCHITECTURE.md "Errors and safety"): a wheel speed or yaw rate the
+EKF refuses as invalid (non-finite, beyond its physical bounds such as a 1e4 m/s glitch, a bad or
+jumped stamp) is a missing message, so ``last_wheel_t`` and the dropout logic see it; one it gates
+as an outlier still arrived (braking outruns the model's acceleration for a few readings). The
+EKF's health (src.runtime.ekf) is acted on at every tick: 'degraded' slows to ``degraded_speed``,
+'lost' stops. Stop statuses say why (``status['stop']``, the mission's reason): 'localization_lost:
+...' (the EKF is lost, or the registered pose is off the road graph or not finite: the car does not
+know where it is) is not 'no_route: ...' (the goal is off the graph or unreachable). Non-finite
+control inputs are replaced (speed by the EKF's, steering by the last command); a non-finite
+command is a full brake.
 """
 
 from __future__ import annotations
@@ -73,6 +84,7 @@ class StackParams:
     alpha: float = 0.1                 # 5.5.2 alpha
     recalculate_threshold: float = 8.0 # 3.3.4 Algorithm 1 recalculate_threshold (ours: value not given)
     goal_tolerance: float = 30.0       # ours: goal farther than this from the graph is rejected
+    start_tolerance: float = 50.0      # ours: a registered pose farther than this from the graph is a lost localization
     max_turn_deg: float = 135.0        # ours: no junction turn sharper than this on a route (road_graph)
     degraded_speed: float = 3.0        # ours: speed cap while coasting on odometry
     turn_speed: float = 3.5            # ours: speed cap for a left/right turn at an intersection (FSM sub-task)
@@ -116,7 +128,7 @@ class MapLiteStack:
         self.ekf = make_local_ekf(t0=t0)
         self.registration = TopometricRegistration(self.dmap, initial_pose_map, self.p.reg, seed=seed)
         self.replanner = FastReplanner(self.graph, self.p.recalculate_threshold, self.p.goal_tolerance,
-                                       smart=self.p.smart_replanning)
+                                       smart=self.p.smart_replanning, start_tolerance=self.p.start_tolerance)
         self.mission = MissionFSM()
         self._junctions = np.array([v.xy for v in sd_map.nodes.values() if v.kind == "intersection"]).reshape(-1, 2)
         self._junction_ids = {n for n, v in sd_map.nodes.items() if v.kind == "intersection"}
@@ -140,13 +152,20 @@ class MapLiteStack:
         self.status: dict = {}
         self.faults: list[str] = []
         self.counts = {"scans": 0, "registration_ok": 0, "registration_coast": 0, "variational_none": 0,
-                       "no_route": 0, "dropout_ticks": 0, "road_end": 0}
+                       "no_route": 0, "dropout_ticks": 0, "road_end": 0, "localization_lost": 0,
+                       "invalid_wheel_speed": 0, "invalid_imu": 0, "bad_control_input": 0}
 
     # ---- mission -------------------------------------------------------------------------
     def set_goal(self, goal_map) -> bool:
-        """Accept a goal (map frame). Rejected (False, mission stays waiting) if off the road graph."""
-        proj = self.graph.project(np.asarray(goal_map, dtype=float))
-        if proj.distance > self.p.goal_tolerance:
+        """Accept a goal (map frame). Rejected (False, mission stays waiting) if off the road graph
+        or not a finite (x, y)."""
+        goal = np.asarray(goal_map, dtype=float).reshape(-1) if np.size(goal_map) else np.zeros(0)
+        if goal.shape != (2,) or not np.all(np.isfinite(goal)):
+            self.status["goal"] = f"rejected: {goal.tolist()} is not a finite map-frame (x, y)"
+            return False
+        goal_map = goal
+        proj = self.graph.project(goal)
+        if not proj.distance <= self.p.goal_tolerance:
             self.status["goal"] = f"rejected: {proj.distance:.1f} m from the road graph"
             return False
         self.replanner.reset()
@@ -155,12 +174,20 @@ class MapLiteStack:
         return True
 
     # ---- odometry --------------------------------------------------------------------------
-    def on_wheel_speed(self, t: float, v: float) -> None:
-        self.last_wheel_t = t          # a message arrived (gated or not): not a dropout
-        self.ekf.update_wheel_speed(t, v, self.p.wheel_speed_var)
+    def on_wheel_speed(self, t: float, v: float) -> bool:
+        """A wheel speed into the EKF; True when accepted. An invalid one (module docstring) is missing."""
+        ok = self.ekf.update_wheel_speed(t, v, self.p.wheel_speed_var)
+        if ok or self.ekf.last_result in ("gated", "too_late"):
+            self.last_wheel_t = max(self.last_wheel_t, float(t))   # a valid message arrived: not a dropout
+        else:
+            self.counts["invalid_wheel_speed"] += 1
+        return ok
 
-    def on_imu(self, t: float, yaw_rate: float) -> None:
-        self.ekf.update_imu(t, yaw_rate, self.p.yaw_rate_var)
+    def on_imu(self, t: float, yaw_rate: float) -> bool:
+        ok = self.ekf.update_imu(t, yaw_rate, self.p.yaw_rate_var)
+        if not ok and self.ekf.last_result not in ("gated", "too_late"):
+            self.counts["invalid_imu"] += 1
+        return ok
 
     @property
     def odom_pose(self) -> np.ndarray:
@@ -183,6 +210,10 @@ class MapLiteStack:
         (t, odometry pose at t, points (N, 2), labels (N,)) that ``plan_scan`` processes."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         labels = np.asarray(labels, dtype=bool).reshape(-1)
+        if len(points) != len(labels):
+            raise ValueError(f"scan: {len(points)} points but {len(labels)} labels")
+        finite = np.all(np.isfinite(points), axis=1)
+        points, labels = points[finite], labels[finite]
         self.counts["scans"] += 1
         self.ekf.predict_to(t)
         return t, self.ekf.pose, points, labels
@@ -192,8 +223,22 @@ class MapLiteStack:
         self.faults.append(f"t={t:.2f} scan: {type(exc).__name__}: {exc}")
         self.path_odom = None
 
+    def localization_lost(self, reason: str) -> None:
+        """The car does not know where it is: no path (the controller brakes), the mission stops, and says why."""
+        status = f"localization_lost: {reason}"
+        self.counts["localization_lost"] += 1
+        self.status["stop"] = status
+        self.mission.fail(status)
+        self.route_odom = self.path_odom = None
+
     def plan_scan(self, t, odom, points, labels) -> None:
         """Plan on a received scan (a ``take_scan`` job); sets ``path_odom``, the path the controller follows."""
+        health = self.ekf.health_at(t)
+        self.status["localization"] = str(health)
+        if health.lost:
+            self.last_scan_odom = odom
+            self.localization_lost(f"odometry EKF: {health.reason}")
+            return
         delta = between(self.last_scan_odom, odom)
         if self.p.registration:
             res = self.registration.update(delta, points, labels)
@@ -207,6 +252,9 @@ class MapLiteStack:
         self.counts["registration_ok" if ok else "registration_coast"] += 1
         self.failed_registrations = 0 if ok else self.failed_registrations + 1
         pose_map = self.registration.pose
+        if not np.all(np.isfinite(pose_map)):
+            self.localization_lost(f"registered pose {np.asarray(pose_map).tolist()} is not finite")
+            return
         T = compose(odom, inverse(pose_map))
         if self.mission.goal is None or self.mission.state in (WAIT_GOAL, ARRIVED):
             self.path_odom = None
@@ -228,10 +276,15 @@ class MapLiteStack:
             self.mission.new_route()
             self.mission.stop_offset = self._junction_stop(self.replanner.route)
         if route_odom is None:
+            if self.replanner.failure in ("start_off_graph", "invalid_input"):
+                self.localization_lost(status)      # the pose, not the goal, is wrong
+                return
             self.counts["no_route"] += 1
+            self.status["stop"] = status
             self.mission.fail(status)
             self.route_odom = self.path_odom = None
             return
+        self.status.pop("stop", None)
         self.route_odom = route_odom
         self.mission.update(self.replanner.route, pose_map, float(self.ekf.x[3]), self._junction_ids)
         self.off_road = bool(len(points)) and not self._own_cell_is_road(points, labels)
@@ -312,15 +365,31 @@ class MapLiteStack:
 
     # ---- control tick ----------------------------------------------------------------------
     def control(self, t: float, v_meas: float, steer_meas: float, dt: float) -> tuple[float, float]:
-        """(steering rate, acceleration) for the actuators. Stops on any fault."""
+        """(steering rate, acceleration) for the actuators. Stops on any fault; never raises, and
+        the command is always finite."""
         try:
-            return self._control(t, v_meas, steer_meas, dt)
+            if not np.isfinite(t):
+                raise ValueError(f"control tick at non-finite time {t!r}")
+            v_ok, s_ok, dt_ok = (np.isfinite(v) for v in (v_meas, steer_meas, dt))
+            if not (v_ok and s_ok and dt_ok and dt > 0):
+                self.counts["bad_control_input"] += 1
+            if not v_ok:
+                v_meas = float(self.ekf.x[3])              # the odometry's speed instead of a broken reading
+            if not s_ok:
+                steer_meas = self.delta_cmd
+            if not (dt_ok and dt > 0):
+                dt = 0.0                                    # the PID loops hold their last output
+            steer_rate, accel = self._control(t, float(v_meas), float(steer_meas), float(dt))
+            if not (np.isfinite(steer_rate) and np.isfinite(accel)):
+                raise ValueError(f"non-finite command ({steer_rate}, {accel})")
+            return steer_rate, accel
         except Exception as exc:  # noqa: BLE001 - never out of the control loop
             return self.control_fault(t, exc)
 
     def control_fault(self, t: float, exc: Exception) -> tuple[float, float]:
         """An exception in the control tick at ``t``: recorded; the command is a full brake."""
-        self.faults.append(f"t={t:.2f} control: {type(exc).__name__}: {exc}")
+        self.faults.append(f"t={t!r} control: {type(exc).__name__}: {exc}")
+        self.status["stop"] = f"fault: {type(exc).__name__}: {exc}"
         return 0.0, -self.p.max_brake
 
     def _control(self, t, v_meas, steer_meas, dt):
@@ -328,7 +397,12 @@ class MapLiteStack:
         self.t = t
         state = self.mission.state
         path = self.path_odom
-        if path is None or state in (WAIT_GOAL, ARRIVED, STOPPED) or len(path) < 2:
+        health = self.ekf.health_at(t)
+        self.status["localization"] = str(health)
+        if health.lost:
+            self.status["stop"] = f"localization_lost: odometry EKF: {health.reason}"
+            self.delta_cmd, self.v_cmd = self.delta_cmd, 0.0
+        elif path is None or state in (WAIT_GOAL, ARRIVED, STOPPED) or len(path) < 2:
             self.delta_cmd, self.v_cmd = self.delta_cmd, 0.0
         else:
             local = to_frame(self.ekf.pose, path)
@@ -344,7 +418,7 @@ class MapLiteStack:
                     remaining = ahead if remaining is None else min(remaining, ahead)
                 v = self.speed.command(local, max(v_meas, 0.0), dt, s_stop=remaining)
                 v = min(v, speed_law(delta, self.p.speed.v_max, self.p.alpha))
-                degraded = (t - self.last_wheel_t > self.p.odom_timeout
+                degraded = (t - self.last_wheel_t > self.p.odom_timeout or health.state != "ok"
                             or self.failed_registrations >= self.p.diverged_slow_after or self.off_road)
                 if t - self.last_wheel_t > self.p.odom_timeout:
                     self.counts["dropout_ticks"] += 1

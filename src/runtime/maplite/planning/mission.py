@@ -71,6 +71,8 @@ class MissionFSM:
         if route is None or len(route.points) < 2:
             self.state = STOPPED
             return self.state
+        if not (np.all(np.isfinite(np.asarray(pose_map, dtype=float)[:2])) and np.isfinite(speed)):
+            return self.state            # ours: a non-finite pose or speed says nothing about progress
         if self.state == STOPPED:
             self.state, self.reason = DRIVE, ""
         self.progress, off = project_progress(route, np.asarray(pose_map[:2]), self.progress)

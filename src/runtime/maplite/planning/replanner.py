@@ -12,8 +12,12 @@ its route. As a real planner does, a vehicle still on its route (within the thre
 along it) starts the new search from the route's own edge at its current progress, in the route's
 direction; only a vehicle that has left the route is projected with its pose and heading.
 
-Faults: no route (goal off the graph or unreachable, ``RouteError``) gives an empty route with a
-status from ``step``: the mission then stops.
+Faults: no route gives an empty route with a status from ``step`` that says why, and the mission
+then stops: 'no_route: ...' (goal off the graph or unreachable), 'off_graph: ...' (the vehicle
+pose is farther than ``start_tolerance`` from the graph: its localization, not the map, is wrong)
+and 'invalid_pose: ...' (a non-finite pose, goal or map -> planning-frame transform; ours: a NaN
+transform used to give an all-NaN path with status 'planned'). ``failure`` keeps the
+``RouteError.kind`` of the last failure ('' after a success).
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ import numpy as np
 
 from src.geometry.polyline import distance_to_polyline
 from src.geometry.se2 import transform_points
-from src.runtime.maplite.planning.road_graph import RoadGraph, Route, RouteError, project_progress
+from src.runtime.maplite.planning.road_graph import START_TOLERANCE_M, RoadGraph, Route, RouteError, project_progress
+
+FAILURE_STATUS = {"start_off_graph": "off_graph", "invalid_input": "invalid_pose"}   # else 'no_route'
 
 
 def fast_update(route: Route, map_to_frame) -> np.ndarray:
@@ -35,16 +41,19 @@ class FastReplanner:
 
     ``step`` takes the goal and vehicle pose in the map frame (the registration's estimate) and
     the current map -> planning-frame transform; returns (path in the planning frame, status)
-    where status is 'planned' | 'fast_update' | 'replanned' | 'no_route: ...'. With ``smart=False``
+    where status is 'planned' | 'fast_update' | 'replanned' | 'no_route: ...' | 'off_graph: ...' |
+    'invalid_pose: ...' (module docstring). With ``smart=False``
     it replans with A* on every call (the 'no smart replanning' ablation of 3.4.4).
     """
 
     def __init__(self, graph: RoadGraph, recalculate_threshold: float = 8.0, goal_tolerance: float = 30.0,
-                 smart: bool = True):
+                 smart: bool = True, start_tolerance: float = START_TOLERANCE_M):
         self.graph = graph
         self.recalculate_threshold = recalculate_threshold
         self.goal_tolerance = goal_tolerance
+        self.start_tolerance = start_tolerance
         self.smart = smart
+        self.failure = ""
         self.route: Route | None = None
         self.progress = 0.0          # vehicle's arc length along ``route``
         self.stats = {"astar": 0, "fast_update": 0, "failed": 0, "start_on_route": 0}
@@ -71,24 +80,40 @@ class FastReplanner:
         self.stats["astar"] += 1
         edge = self.start_edge(pose_map) if keep_edge else None
         self.stats["start_on_route"] += edge is not None
-        self.route = self.graph.plan(pose_map[:2], pose_map[2], goal, self.goal_tolerance, start_edge=edge)
+        self.route = self.graph.plan(pose_map[:2], pose_map[2], goal, self.goal_tolerance, start_edge=edge,
+                                     start_tolerance=self.start_tolerance)
         self.progress = 0.0
         return self.route
 
     def step(self, goal, pose_map, map_to_frame) -> tuple[np.ndarray | None, str]:
         try:
-            if self.route is None or not self.smart:
-                self._astar(pose_map, goal, keep_edge=True)
-                return fast_update(self.route, map_to_frame), "planned"
-            self.stats["fast_update"] += 1
-            path = fast_update(self.route, map_to_frame)
-            self.progress, _ = project_progress(self.route, np.asarray(pose_map[:2], dtype=float), self.progress)
-            if distance_to_polyline(np.asarray(pose_map[:2]), self.route.points) > self.recalculate_threshold:
-                self._astar(pose_map, goal, keep_edge=False)
-                return fast_update(self.route, map_to_frame), "replanned"
-            return path, "fast_update"
+            pose_map = np.asarray(pose_map, dtype=float).reshape(-1)
+            T = np.asarray(map_to_frame, dtype=float).reshape(-1)
+            goal_a = np.asarray(goal, dtype=float).reshape(-1)
+            if pose_map.shape != (3,) or T.shape != (3,) or goal_a.shape != (2,) or not (
+                    np.all(np.isfinite(pose_map)) and np.all(np.isfinite(T)) and np.all(np.isfinite(goal_a))):
+                raise RouteError(f"pose {pose_map.tolist()}, map->frame transform {T.tolist()}, goal "
+                                 f"{goal_a.tolist()}: expected finite (x, y, theta), (x, y, theta) and (x, y)",
+                                 "invalid_input")
+            status = self._step(goal_a, pose_map, T)
+            self.failure = ""
+            return status
         except RouteError as exc:
             self.stats["failed"] += 1
-            self.route = None
-            return None, f"no_route: {exc}"
+            if exc.kind != "invalid_input":      # a NaN pose is transient: the route stays for the next scan
+                self.route = None
+            self.failure = exc.kind
+            return None, f"{FAILURE_STATUS.get(exc.kind, 'no_route')}: {exc}"
+
+    def _step(self, goal, pose_map, map_to_frame) -> tuple[np.ndarray, str]:
+        if self.route is None or not self.smart:
+            self._astar(pose_map, goal, keep_edge=True)
+            return fast_update(self.route, map_to_frame), "planned"
+        self.stats["fast_update"] += 1
+        path = fast_update(self.route, map_to_frame)
+        self.progress, _ = project_progress(self.route, np.asarray(pose_map[:2], dtype=float), self.progress)
+        if distance_to_polyline(np.asarray(pose_map[:2]), self.route.points) > self.recalculate_threshold:
+            self._astar(pose_map, goal, keep_edge=False)
+            return fast_update(self.route, map_to_frame), "replanned"
+        return path, "fast_update"
 

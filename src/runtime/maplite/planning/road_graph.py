@@ -21,7 +21,10 @@ gets a route that drives 3 m on and U-turns back the way it came.
 route, so that a full replan near an intersection does not snap the car onto a side road.
 
 Faults: a goal farther than ``goal_tolerance`` from every edge (off the graph), or a goal in
-another component / behind one-way streets (unreachable), gives ``RouteError``.
+another component / behind one-way streets (unreachable), gives ``RouteError``; so do a start
+farther than ``start_tolerance`` from every edge (the vehicle pose is not on this map: a lost
+localization, not a route problem) and a non-finite start, heading or goal (ours: a NaN heading
+used to pick the start edge's direction at random). ``RouteError.kind`` says which.
 """
 
 from __future__ import annotations
@@ -33,11 +36,22 @@ import numpy as np
 
 from src.geometry.polyline import arc_length, point_at, project_on_segments
 from src.maps.sd_map import SDMap, resample_polyline
+from src.utils.config import ConfigError
 from src.utils.errors import MapliteError
 
 
+START_TOLERANCE_M = 50.0   # ours: default of ``plan``'s start_tolerance (the stack's lives in StackParams)
+
+ROUTE_ERROR_KINDS = ("goal_off_graph", "start_off_graph", "unreachable", "invalid_input")
+
+
 class RouteError(MapliteError, RuntimeError):
-    """No route: the goal is off the road graph or unreachable from the start."""
+    """No route: the goal is off the road graph or unreachable from the start, the start is off the
+    graph, or an input is not finite. ``kind`` is one of ``ROUTE_ERROR_KINDS``."""
+
+    def __init__(self, message: str, kind: str = "unreachable"):
+        super().__init__(message)
+        self.kind = kind if kind in ROUTE_ERROR_KINDS else "unreachable"
 
 
 @dataclass
@@ -80,9 +94,9 @@ class RoadGraph:
 
     def __init__(self, sd_map: SDMap, waypoint_step: float = 1.0, max_turn_deg: float = 135.0,
                  turn_span: float = 10.0):
-        if not 0.0 < max_turn_deg <= 180.0 or turn_span <= 0:
-            raise ValueError(f"RoadGraph: max_turn_deg must be in (0, 180] (got {max_turn_deg}) and "
-                             f"turn_span > 0 m (got {turn_span})")
+        if not (0.0 < max_turn_deg <= 180.0 and 0 < turn_span < np.inf and 0 < waypoint_step < np.inf):
+            raise ConfigError(f"RoadGraph: max_turn_deg must be in (0, 180] (got {max_turn_deg}) and "
+                             f"turn_span > 0 m (got {turn_span}), waypoint_step > 0 m (got {waypoint_step})")
         self.map = sd_map
         self.waypoint_step = waypoint_step
         self.max_turn_deg = float(max_turn_deg)
@@ -114,7 +128,11 @@ class RoadGraph:
                 edge_id: int | None = None) -> EdgeProjection:
         """Nearest edge point; with a heading, edges across it are penalised (m per unit 1-|cos|);
         with ``edge_id``, the nearest point of that edge only."""
-        p = np.asarray(point, dtype=float)
+        p = np.asarray(point, dtype=float).reshape(-1)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise RouteError(f"point {np.asarray(point).tolist()}: expected a finite map-frame (x, y)", "invalid_input")
+        if heading is not None and not np.isfinite(heading):
+            raise RouteError(f"heading {heading!r}: expected a finite angle (rad)", "invalid_input")
         sel = np.flatnonzero(self.seg_edge == edge_id) if edge_id is not None else slice(None)
         seg_a, seg_b = self.seg_a[sel], self.seg_b[sel]
         if len(seg_a) == 0:
@@ -213,16 +231,29 @@ class RoadGraph:
         return [st[0] for st in chain], [(st[1], st[2]) for st in chain[1:]], float(best_total), best_dep
 
     def plan(self, start, start_heading: float, goal, goal_tolerance: float = 30.0,
-             start_edge: tuple[int, bool] | None = None) -> Route:
+             start_edge: tuple[int, bool] | None = None, start_tolerance: float = START_TOLERANCE_M) -> Route:
         """Shortest route (A*, Euclidean weights) from a pose to a goal point, both in the map frame.
 
         ``start_edge`` = (edge id, forward) fixes the start edge and its driving direction (the
         current route's edge under the vehicle); otherwise the pose is projected with its heading.
+        A start farther than ``start_tolerance`` from the graph, or a non-finite start, heading or
+        goal, raises ``RouteError`` (module docstring).
         """
+        start = np.asarray(start, dtype=float).reshape(-1)[:2]
+        goal = np.asarray(goal, dtype=float).reshape(-1)
+        if start.shape != (2,) or goal.shape != (2,) or not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))
+                                                              and np.isfinite(start_heading)):
+            raise RouteError(f"start {start.tolist()}, heading {start_heading!r}, goal {goal.tolist()}: "
+                             "expected finite map-frame coordinates and heading", "invalid_input")
         gp = self.project(goal)
         if gp.distance > goal_tolerance:
             raise RouteError(f"goal {np.round(goal, 1).tolist()} is {gp.distance:.1f} m from the road graph "
-                             f"(more than goal_tolerance {goal_tolerance} m)")
+                             f"(more than goal_tolerance {goal_tolerance} m)", "goal_off_graph")
+        near = self.project(start)
+        if not near.distance <= start_tolerance:
+            raise RouteError(f"start {np.round(start, 1).tolist()} is {near.distance:.1f} m from the road graph "
+                             f"(more than start_tolerance {start_tolerance} m): the vehicle pose is not on this map",
+                             "start_off_graph")
         if start_edge is not None:
             sp = self.project(start, edge_id=int(start_edge[0]))
             se = self.map.edges[sp.edge_id]

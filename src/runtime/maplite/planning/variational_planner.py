@@ -195,10 +195,18 @@ class VariationalPlanner:
         return float(J[0]), (J[1:m + 1] - J[m + 1:]) / (2 * h)
 
     def plan(self, points: np.ndarray, labels: np.ndarray, reference: np.ndarray) -> Plan | None:
-        """Plan in the vehicle frame; None when the scan shows too little road or there is no reference."""
+        """Plan in the vehicle frame; None when the scan shows too little road, there is no (finite) reference,
+        or the optimum is not finite."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         labels = np.asarray(labels, dtype=bool).reshape(-1)
-        ref = clip_reference(np.asarray(reference, dtype=float).reshape(-1, 2), self.p.goal_range)
+        if len(labels) != len(points):
+            return None
+        finite = np.all(np.isfinite(points), axis=1)     # ours: non-finite scan points are no points
+        points, labels = points[finite], labels[finite]
+        reference = np.asarray(reference, dtype=float).reshape(-1, 2)
+        if not np.all(np.isfinite(reference)):
+            return None                                  # ours: no reference to plan along
+        ref = clip_reference(reference, self.p.goal_range)
         if labels.sum() < self.p.min_road_points or len(ref) < 2:
             return None
         grid = RoadGrid(points, labels, self.p)
@@ -216,4 +224,6 @@ class VariationalPlanner:
         z = res.x if np.all(np.isfinite(res.x)) else init.ravel()
         P = np.vstack([head, z.reshape(-1, 2), goal])
         terms = self._costs(z, head, goal, grid)[0]
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(terms))):
+            return None
         return Plan(self.B_dense @ P, goal, float(terms @ w), tuple(float(t) for t in terms))
