@@ -98,7 +98,7 @@ def print_table(summary: dict) -> None:
         print(json.dumps(summary, indent=2))
         return
     table = Table(title=f"fault suite: {summary['cases']} cases")
-    table.add_column("component")
+    table.add_column("component", no_wrap=True)
     table.add_column("cases", justify="right")
     for k in OUTCOMES:
         table.add_column(k, justify="right")
