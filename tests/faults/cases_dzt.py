@@ -1,5 +1,5 @@
 """Fault cases of the GSSI DZT reader (src/data/gpr/dzt.py) on damaged copies of the real GPR line
-(/work/shared/data/real/gpr/FILE____032.DZT: 1,040 traces x 512 samples, 16-bit, one channel).
+(shared/data/real/gpr/FILE____032.DZT: 1,040 traces x 512 samples, 16-bit, one channel).
 
 Header fields are patched at their documented offsets (see the module docstring of dzt.py):
 rh_data = 0 (the header read as trace 0), NaN rhf_position, sample counts that do not fit the
