@@ -11,54 +11,13 @@ import time
 import numpy as np
 import pytest
 
-from src.runtime.ekf import DEGRADED, LOST, OK, VX, X, make_global_ekf, make_local_ekf
-
-RADIUS, SPEED = 30.0, 5.0
-RATE = SPEED / RADIUS
-FIX_STD, FIX_VAR = 0.3, 0.25
-
-
-def truth(t):
-    a = RATE * t
-    return np.array([RADIUS * np.sin(a), RADIUS * (1 - np.cos(a)), a])
-
-
-def circle(bad_fix=None, until=36.0, seed=0, extra=None):
-    """Drive the circle; ``bad_fix(t, true_xy, rng)`` replaces the fix where it returns a value.
-    ``extra(f, t)`` runs after each step. Returns the filter and rows (t, error m, health)."""
-    rng = np.random.default_rng(seed)
-    f = make_global_ekf(x0=[0, 0, 0, SPEED, 0, RATE, 0, 0])
-    rows = []
-    for k in range(1, int(round(until / 0.02)) + 1):
-        t = k * 0.02
-        f.update_wheel_speed(t, SPEED + rng.normal(0, 0.05))
-        f.update_imu(t, RATE + rng.normal(0, 0.01))
-        if k % 5 == 0:
-            p = truth(t)[:2]
-            z = p + rng.normal(0, FIX_STD, 2)
-            bad = bad_fix(t, p, rng) if bad_fix is not None else None
-            f.update_pose_fix(t, *(z if bad is None else bad), var_xy=FIX_VAR)
-        if extra is not None:
-            extra(f, t)
-        rows.append((t, float(np.hypot(*(f.pose[:2] - truth(t)[:2]))), f.health))
-    return f, rows
-
-
-BURSTS = {
-    "fixed point 1e6": lambda t, p, rng: np.array([1e6, 1e6]),
-    "consistent 50 m offset": lambda t, p, rng: p + [50.0, 0.0] + rng.normal(0, FIX_STD, 2),
-    "consistent 8 m offset": lambda t, p, rng: p + [0.0, 8.0] + rng.normal(0, FIX_STD, 2),
-    "uniform garbage 500 m": lambda t, p, rng: p + rng.uniform(-500, 500, 2),
-    "NaN": lambda t, p, rng: np.array([np.nan, np.nan]),
-    "1e200": lambda t, p, rng: np.array([1e200, -1e200]),
-}
-BURST_T0, BURST_S = 20.0, 5.0
+from src.runtime.ekf import DEGRADED, LOST, OK, VX, X, make_local_ekf
+from tests.helpers.ekf_circle import BURST_S, BURST_T0, BURSTS, FIX_VAR, SPEED, burst_drive, circle
 
 
 @pytest.mark.parametrize("kind", list(BURSTS))
 def test_recovers_from_a_5_s_outlier_burst_and_is_never_ok_while_far_off(kind):
-    burst = BURSTS[kind]
-    f, rows = circle(lambda t, p, rng: burst(t, p, rng) if BURST_T0 <= t < BURST_T0 + BURST_S else None)
+    f, rows = burst_drive(kind)
     ok_far = [(round(t, 2), round(e, 1)) for t, e, h in rows if h.state == OK and e > 5.0]
     assert not ok_far, f"health 'ok' while more than 5 m off at {ok_far[:5]}"
     end = BURST_T0 + BURST_S
@@ -71,8 +30,7 @@ def test_recovers_from_a_5_s_outlier_burst_and_is_never_ok_while_far_off(kind):
 
 
 def test_a_consistent_offset_resets_with_a_flag_and_is_degraded_until_confirmed():
-    burst = BURSTS["consistent 50 m offset"]
-    f, rows = circle(lambda t, p, rng: burst(t, p, rng) if BURST_T0 <= t < BURST_T0 + BURST_S else None)
+    f, rows = burst_drive("consistent 50 m offset")
     assert f.stats["cluster_resets"] == 2        # into the offset and back out
     assert f.last_reset["sensor"] == "pose_fix" and f.last_reset["jump_m"] == pytest.approx(50.0, abs=2.0)
     states = {h.state for t, e, h in rows if BURST_T0 + 1.0 <= t < BURST_T0 + BURST_S + 10.0}
