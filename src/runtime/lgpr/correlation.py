@@ -377,7 +377,7 @@ class RunConfig(TrackerConfig):
     yaw_rate_window_s: float = 0.75
 
 
-def _split_config(cfg, where: str = CONFIG_FILE):
+def split_config(cfg, where: str = CONFIG_FILE):
     """One flat mapping (the YAML's keys) -> (CorrelationConfig, RunConfig)."""
     if isinstance(cfg, CorrelationConfig):
         return cfg, RunConfig()
@@ -411,7 +411,7 @@ def localize_run(map_run, target_run, cfg=None, odometry: Odometry | None = None
     reason, level, evaluations, prior ('gps' or 'track'). On a "no fix" sweep x, y, yaw are the
     motion model's prediction (what a consumer coasts on) and ok is False.
     """
-    loc_cfg, run_cfg = _split_config(cfg)
+    loc_cfg, run_cfg = split_config(cfg)
     tunnel = map_run if isinstance(map_run, LgprMap) else LgprMap.from_packed(map_run, run_cfg.map_poses)
     g = tunnel.geometry
     poses = target_run.poses

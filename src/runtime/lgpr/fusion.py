@@ -136,6 +136,14 @@ class DualEkf:
         self.local, self.glob = make_local_ekf(**kw), make_global_ekf(**kw)
         self._next = 0
 
+    def extend(self, measurements: list) -> None:
+        """Append live odometry measurements ``(t, kind, value)`` (a car's loop; a recorded run
+        gives them all at construction). Those already fused are dropped from the buffer."""
+        if self._next:
+            del self._meas[:self._next]
+            self._next = 0
+        self._meas.extend(measurements)
+
     def advance(self, t: float) -> None:
         """Feed both filters every odometry measurement recorded by time ``t``."""
         c = self.cfg

@@ -121,7 +121,7 @@ class Trajectory:
         return {n: np.interp(tq, self.t, getattr(self, n)) for n in names}
 
 
-def _smooth_noise(rng: np.random.Generator, n: int, sigma_samples: float) -> np.ndarray:
+def smooth_noise(rng: np.random.Generator, n: int, sigma_samples: float) -> np.ndarray:
     """Gaussian-smoothed white noise of length n with unit (ensemble) standard deviation.
 
     Very smooth noise is drawn on a coarser grid (at least 8 coarse samples per sigma) and
@@ -141,11 +141,11 @@ def _smooth_noise(rng: np.random.Generator, n: int, sigma_samples: float) -> np.
     return np.interp(np.arange(n) / step, np.arange(m), w)
 
 
-def _slow_error(rng: np.random.Generator, t: np.ndarray, sigma: float, tau: float) -> np.ndarray:
+def slow_error(rng: np.random.Generator, t: np.ndarray, sigma: float, tau: float) -> np.ndarray:
     """Smooth, slowly varying error at uniformly spaced times t: std sigma, correlation time ~tau."""
     if t.size < 2:
         return sigma * rng.standard_normal(t.size)
-    return sigma * _smooth_noise(rng, t.size, 0.5 * tau / (t[1] - t[0]))
+    return sigma * smooth_noise(rng, t.size, 0.5 * tau / (t[1] - t[0]))
 
 
 def lgpr_gps_error(rng: np.random.Generator, t: np.ndarray, rms_m: float, tau_s: float, max_m: float) -> np.ndarray:
@@ -164,7 +164,7 @@ def lgpr_gps_error(rng: np.random.Generator, t: np.ndarray, rms_m: float, tau_s:
     if max_m <= 0.0:
         raise ValueError(f"sensors.lgpr_gps_error_max_m: {max_m}, expected > 0 (metres)")
     axis = rms_m / np.sqrt(2.0)
-    e = np.stack([_slow_error(rng, t, axis, tau_s), _slow_error(rng, t, axis, tau_s)], axis=1)
+    e = np.stack([slow_error(rng, t, axis, tau_s), slow_error(rng, t, axis, tau_s)], axis=1)
     r = np.linalg.norm(e, axis=1, keepdims=True)
     return e / (1.0 + (r / max_m) ** 4) ** 0.25
 
@@ -203,7 +203,7 @@ def drive(route: Route, lane: str, direction: int, road_type: str, params: Vehic
     heading, _ = heading_curvature(xy, s)
     normal = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
     step = float(s[1] - s[0])
-    wander = rng.uniform(*params.wander_std_m) * _smooth_noise(rng, s.size, params.wander_length_m / step / 2.0)
+    wander = rng.uniform(*params.wander_std_m) * smooth_noise(rng, s.size, params.wander_length_m / step / 2.0)
     offset = lane_offsets(s, lane, params, rng) + wander
     path, sig = resample_polyline(xy + normal * offset[:, None], step, 0.0)
     offset_on_path = np.interp(np.linspace(0, 1, sig.size), np.linspace(0, 1, s.size), offset)
@@ -212,7 +212,7 @@ def drive(route: Route, lane: str, direction: int, road_type: str, params: Vehic
     cruise = dict(params.cruise_speed_mps)
     if road_type not in cruise:
         raise ValueError(f"no cruise speed for road type {road_type!r}; have {sorted(cruise)}")
-    v_cruise = cruise[road_type] * (1.0 + params.speed_variation * _smooth_noise(rng, sig.size, 60.0 / step))
+    v_cruise = cruise[road_type] * (1.0 + params.speed_variation * smooth_noise(rng, sig.size, 60.0 / step))
     v_lim = np.minimum(v_cruise, np.sqrt(params.lateral_accel_mps2 / np.maximum(np.abs(kappa), 1e-6)))
     v = v_lim.copy()
     v[0] = min(v[0], params.start_speed_fraction * v_cruise[0])
@@ -234,9 +234,9 @@ def drive(route: Route, lane: str, direction: int, road_type: str, params: Vehic
     lag = 0.15 * rate_hz  # body dynamics lag behind the accelerations
     vib = params.body_vibration_rad
     sig_t = rate_hz / (2 * np.pi * params.body_vibration_hz)
-    roll = gaussian_filter1d(params.roll_per_lateral_accel * a_lat, lag) + vib * _smooth_noise(rng, t.size, sig_t)
-    pitch = gaussian_filter1d(-params.pitch_per_accel * a_long, lag) + vib * _smooth_noise(rng, t.size, sig_t)
-    heave = params.heave_std_m * _smooth_noise(rng, t.size, sig_t)
+    roll = gaussian_filter1d(params.roll_per_lateral_accel * a_lat, lag) + vib * smooth_noise(rng, t.size, sig_t)
+    pitch = gaussian_filter1d(-params.pitch_per_accel * a_long, lag) + vib * smooth_noise(rng, t.size, sig_t)
+    heave = params.heave_std_m * smooth_noise(rng, t.size, sig_t)
     b = params.track_width_m / 2.0
     dsq = np.r_[0.0, np.diff(sq)]
     dist_left = np.cumsum(dsq * (1.0 - k * b))
@@ -282,10 +282,10 @@ def record(traj: Trajectory, route: Route, road_type: str, t0: float, lgpr_offse
     tg = np.arange(0.0, T, 1.0 / p.gps_rate_hz)
     st = traj.at(tg, ("x", "y", "yaw", "roll", "pitch", "v", "heave"))
     err = p.rtk_error_highway_m if road_type == "highway" else p.rtk_error_m
-    ex, ey, ez = (_slow_error(rng, tg, err, p.rtk_error_tau_s) for _ in range(3))
+    ex, ey, ez = (slow_error(rng, tg, err, p.rtk_error_tau_s) for _ in range(3))
     gx, gy = st["x"] + ex, st["y"] + ey
     gz = route.altitude_m + st["heave"] + 1.5 * ez
-    gyaw = st["yaw"] + _slow_error(rng, tg, p.rtk_yaw_error_rad, p.rtk_error_tau_s)
+    gyaw = st["yaw"] + slow_error(rng, tg, p.rtk_yaw_error_rad, p.rtk_error_tau_s)
     lon, lat = utm_to_lonlat(gx, gy, route.epsg)
     q = quat_from_rpy(st["roll"], st["pitch"], wrap_to_pi(gyaw))
     rates = _body_rates(st["roll"], st["pitch"], st["yaw"], tg) + p.rate_noise_rps * rng.standard_normal((tg.size, 3))
@@ -300,7 +300,7 @@ def record(traj: Trajectory, route: Route, road_type: str, t0: float, lgpr_offse
     lgpr_gps = np.column_stack([
         cx + gps_err[:, 0],
         cy + gps_err[:, 1],
-        wrap_to_pi(pose["yaw"] + _slow_error(rng, tl, p.lgpr_gps_yaw_error_rad, p.lgpr_gps_error_tau_s / 2)),
+        wrap_to_pi(pose["yaw"] + slow_error(rng, tl, p.lgpr_gps_yaw_error_rad, p.lgpr_gps_error_tau_s / 2)),
     ])
     # --- wheel encoders ---------------------------------------------------------------------
     te = np.arange(0.0, T, 1.0 / p.encoder_rate_hz)
@@ -320,7 +320,7 @@ def record(traj: Trajectory, route: Route, road_type: str, t0: float, lgpr_offse
     accel = rot.inv().apply(a_world) + p.imu_accel_bias * rng.standard_normal(3) + p.imu_accel_noise * rng.standard_normal((ti.size, 3))
     gyro = _body_rates(si["roll"], si["pitch"], si["yaw"], ti) + p.imu_gyro_bias * rng.standard_normal(3) \
         + p.imu_gyro_noise * rng.standard_normal((ti.size, 3))
-    imu_yaw = si["yaw"] + _slow_error(rng, ti, p.imu_yaw_error_rad, 60.0)
+    imu_yaw = si["yaw"] + slow_error(rng, ti, p.imu_yaw_error_rad, 60.0)
     imu_q = quat_from_rpy(si["roll"], si["pitch"], wrap_to_pi(imu_yaw))
     imu = np.column_stack([ti + t0, accel, gyro, imu_q])
     # --- odometry: dead reckoning relative to the start frame ---------------------------------
