@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from src.utils.errors import MapliteError
+from src.utils.files import read_bytes
 
 MIN_HEADER_SIZE = 1024
 #: rh_tag values accepted: the documented header tag, and tags seen in real files.
@@ -231,14 +232,7 @@ def read_dzt(path: Path | str, channel: int = 0, header_words: int = 2) -> DztLi
     """Read one channel of a GSSI DZT file (see module docstring for the layout and conversion)."""
     path = Path(path)
     form = "a GSSI DZT file (1024-byte header per channel, then whole traces)"
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DztFormatError(path, "file is missing", expected=form) from None
-    except IsADirectoryError:
-        raise DztFormatError(path, "is a directory, not a file", expected=form) from None
-    except OSError as e:
-        raise DztFormatError(path, f"cannot be read ({e.strerror or e})", expected=form) from None
+    raw = read_bytes(path, lambda p, problem: DztFormatError(p, problem, expected=form))
     header = parse_header(raw[:MIN_HEADER_SIZE], path)
     if not 0 <= channel < header.n_channels:
         raise ValueError(f"{path}: channel {channel} requested; expected 0..{header.n_channels - 1} (rh_nchan)")

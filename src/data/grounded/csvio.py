@@ -25,7 +25,7 @@ import numpy as np
 
 from src.data.grounded import layout
 from src.data.grounded.errors import GroundedFormatError
-from src.utils.atomic import atomic_write_bytes  # noqa: F401  (re-exported: the GROUNDED writers' one atomic write)
+from src.utils.files import read_bytes
 
 FRAME_VALUES = layout.NUM_CHANNELS * layout.NUM_DEPTH_BINS
 FRAME_FORM = (f"{layout.NUM_CHANNELS} lines x {layout.NUM_DEPTH_BINS} comma-separated integers in [-128, 127] "
@@ -35,17 +35,7 @@ FRAME_FORM = (f"{layout.NUM_CHANNELS} lines x {layout.NUM_DEPTH_BINS} comma-sepa
 # ---- reading files ---------------------------------------------------------------------------
 def read_file_bytes(path: Path | str, expected: str, missing: str = "file is missing") -> bytes:
     """The bytes of ``path``; a missing, unreadable or non-regular file is a GroundedFormatError."""
-    path = Path(path)
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise GroundedFormatError(path, missing, expected=expected) from None
-    except IsADirectoryError:
-        raise GroundedFormatError(path, "is a directory, not a file", expected=expected) from None
-    except PermissionError:
-        raise GroundedFormatError(path, "cannot be read (permission denied)", expected=expected) from None
-    except OSError as e:
-        raise GroundedFormatError(path, f"cannot be read ({e.strerror or e})", expected=expected) from None
+    return read_bytes(path, lambda p, problem: GroundedFormatError(p, problem, expected=expected), missing)
 
 
 def decode_text(data: bytes, path, expected: str) -> str:

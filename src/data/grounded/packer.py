@@ -33,12 +33,12 @@ from typing import Sequence
 import numpy as np
 
 from src.data.grounded import layout
-from src.data.grounded.csvio import Table, atomic_write_bytes, read_lgpr_frame
+from src.data.grounded.csvio import Table, read_lgpr_frame
 from src.data.grounded.errors import GroundedFormatError
 from src.data.grounded.layout import RunInfo
 from src.data.grounded.reader import GroundedDataset, RunReader, frame_kind
 from src.data.grounded.writer import recover_interrupted_runs
-from src.utils.atomic import atomic_open
+from src.utils.atomic import atomic_open, atomic_write_bytes
 
 PACK_VERSION = 1
 MANIFEST = "manifest.json"

@@ -34,9 +34,10 @@ import numpy as np
 import yaml
 
 from src.data.grounded import layout
-from src.data.grounded.csvio import atomic_write_bytes, check_frames, format_table, write_lgpr_frames
+from src.data.grounded.csvio import check_frames, format_table, write_lgpr_frames
 from src.data.grounded.errors import GroundedFormatError
 from src.data.grounded.layout import RunInfo
+from src.utils.atomic import atomic_write_bytes
 
 _ODOM_FILES = {"encoder": layout.ENCODER_COLUMNS, "imu": layout.IMU_COLUMNS, "odom": layout.ODOM_COLUMNS}
 
