@@ -127,9 +127,9 @@ def test_bad_input_is_no_fix_not_an_exception(scene):
 
 def test_config_file_holds_the_defaults():
     raw = yaml.safe_load(CONFIG.read_text())
-    from src.runtime.lgpr.correlation import RunConfig, _split_config
+    from src.runtime.lgpr.correlation import RunConfig, split_config
 
-    loc, run = _split_config(raw)
+    loc, run = split_config(raw)
     assert loc == CorrelationConfig() and run == RunConfig()
     with pytest.raises(ValueError, match="unknown"):
         CorrelationConfig.from_dict({"particles": 3})
