@@ -200,7 +200,7 @@ def _fix_rejected(res) -> bool:
 
 # ---- outliers and recovery ---------------------------------------------------------------------
 def _twelve_bad_fixes(tmp):
-    """Issue reproduction: good fixes every 0.1 s, then 12 fixes at (1e6, 1e6) 0.02 s apart."""
+    """Good fixes every 0.1 s, then 12 fixes at (1e6, 1e6) 0.02 s apart."""
     f, rows = straight(T=6.0)
     t = f.t
     res = [f.update_pose_fix(t + 0.02 * k + 0.001, 1e6, 1e6, var_xy=0.25) for k in range(12)]

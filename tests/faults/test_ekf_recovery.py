@@ -39,7 +39,7 @@ def test_a_consistent_offset_resets_with_a_flag_and_is_degraded_until_confirmed(
 
 
 def test_twelve_bad_fixes_in_a_row_no_longer_diverge():
-    """Issue reproduction: good fixes every 0.1 s, then 12 fixes at (1e6, 1e6) 0.02 s apart."""
+    """Good fixes every 0.1 s, then 12 fixes at (1e6, 1e6) 0.02 s apart."""
     def extra(f, t):
         k = int(round(t / 0.02))
         if k == 500:                                   # t = 10 s
