@@ -221,7 +221,8 @@ def _reader_of(path: Path):
 def _read_table(method):
     def read(path: Path):
         table = getattr(_reader_of(path), method)()
-        lines = [ln for ln in path.read_bytes().splitlines() if ln.strip()]
+        # rows end at LF, as the reader reads them (a CR inside a row is whitespace around a number)
+        lines = [ln for ln in path.read_bytes().split(b"\n") if ln.strip()]
         return table, len(lines) - 1
     return read
 

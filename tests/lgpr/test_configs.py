@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src.runtime.lgpr.correlation import CorrelationConfig, RunConfig, split_config
+from src.runtime.lgpr.correlation import CorrelationConfig, RunConfig
+from src.runtime.lgpr.correlation import split_config as split_correlation_config
 from src.runtime.lgpr.fusion import FusionConfig
 from src.runtime.lgpr.lgprnet_localizer import LGPRNetConfig, LGPRNetRunConfig, split_config
 from src.runtime.lgpr.tracking import TrackerConfig
@@ -39,15 +40,15 @@ def test_unknown_keys_are_errors_naming_the_file():
     with pytest.raises(ConfigError, match=r"weather\.yaml.*unknown key.*\['phase'\].*'phases'"):
         split_config({"phase": 3}, str(WEATHER))
     with pytest.raises(ConfigError, match=r"lgpr_correlation\.yaml.*unknown key.*\['particles'\]"):
-        split_config({"particles": 3})
+        split_correlation_config({"particles": 3})
     with pytest.raises(ConfigError, match="levels\\[0\\].*unknown"):
         CorrelationConfig.from_dict({"levels": [{"name": "x", "particle": 3}]})
     with pytest.raises(ConfigError, match="ekf.*unknown"):
-        split_config({"ekf": {"fix_sd": 0.1}})
+        split_correlation_config({"ekf": {"fix_sd": 0.1}})
 
 
 def test_correlation_yaml_fills_the_nested_fusion_config():
-    loc, run = split_config({"fusion": "ekf", "ekf": {"fix_std_m": 0.1}, "gate_m": [0.5, 0.25]})
+    loc, run = split_correlation_config({"fusion": "ekf", "ekf": {"fix_std_m": 0.1}, "gate_m": [0.5, 0.25]})
     assert isinstance(run.ekf, FusionConfig) and run.ekf.fix_std_m == 0.1 and run.fusion == "ekf"
     assert run.ekf.process_noise == FusionConfig().process_noise and run.gate_m == (0.5, 0.25)
     assert loc == CorrelationConfig() and isinstance(run, TrackerConfig)
