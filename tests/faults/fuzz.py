@@ -11,6 +11,7 @@ the hypothesis strategy for the property tests (``tests/faults/test_fuzz_*.py``)
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -18,6 +19,10 @@ from typing import Any, Callable
 import numpy as np
 
 from tests.faults.harness import Case
+
+# The hypothesis tests draw the same examples on every run of the test command, so that a failure
+# there is reproducible and never a flake; ``MAPLITE_FUZZ=explore`` draws new random ones.
+FIXED_EXAMPLES = os.environ.get("MAPLITE_FUZZ") != "explore"
 
 
 @dataclass(frozen=True)

@@ -10,14 +10,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from tests.faults import cases_packed, cases_pcd
-from tests.faults.fuzz import mutated_case, mutations
+from tests.faults.fuzz import FIXED_EXAMPLES, mutated_case, mutations
 from tests.faults.harness import classify
 
 TARGETS = {**cases_pcd.FUZZ_TARGETS, **cases_packed.FUZZ_TARGETS}
 
 
 @pytest.mark.parametrize("name", sorted(TARGETS))
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mutation=mutations())
 def test_binary_reader_survives_fuzzing(name, mutation):
     component, build, read, check = TARGETS[name]

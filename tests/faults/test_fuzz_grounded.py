@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from tests.faults import cases_calibration, cases_dzt, cases_grounded_runs, cases_grounded_sensors
-from tests.faults.fuzz import mutated_case, mutations
+from tests.faults.fuzz import FIXED_EXAMPLES, mutated_case, mutations
 from tests.faults.harness import classify
 
 TARGETS = {
@@ -22,7 +22,7 @@ TARGETS = {
 
 
 @pytest.mark.parametrize("name", sorted(TARGETS))
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mutation=mutations())
 def test_grounded_reader_survives_fuzzing(name, mutation):
     component, build, read, check = TARGETS[name]
@@ -31,7 +31,7 @@ def test_grounded_reader_survives_fuzzing(name, mutation):
 
 
 @pytest.mark.skipif(not cases_dzt.DZT.exists(), reason=f"real GPR fixture not found at {cases_dzt.DZT}")
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_dzt_reader_survives_fuzzing(mutation):
     outcome = classify(mutated_case("dzt", "hyp_real_line", cases_dzt.build, cases_dzt.read, cases_dzt.check, mutation))

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 
 from tests.faults import cases_commonroad, cases_lanelet2, cases_osm, cases_semantickitti
-from tests.faults.fuzz import mutated_case, mutations
+from tests.faults.fuzz import FIXED_EXAMPLES, mutated_case, mutations
 from tests.faults.harness import classify
 
 OK = ("clear_error", "safe")
@@ -26,7 +26,7 @@ def _assert_ok(case):
     assert outcome.kind in OK, f"{case.id}: {outcome.kind}: {outcome.detail}"
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_fuzzed_real_scan(mutation):
     _need(cases_semantickitti.REAL_BIN, cases_semantickitti.REAL_LABEL)
@@ -34,7 +34,7 @@ def test_fuzzed_real_scan(mutation):
                             cases_semantickitti.read_real_pair, cases_semantickitti.whole_scan, mutation))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_fuzzed_small_osm(mutation):
     def build(tmp):
@@ -44,7 +44,7 @@ def test_fuzzed_small_osm(mutation):
                             mutation))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_fuzzed_real_osm(mutation):
     _need(cases_osm.RURAL)
@@ -52,7 +52,7 @@ def test_fuzzed_real_osm(mutation):
                             cases_osm._read, lambda r, ref: cases_osm.whole(r), mutation))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_fuzzed_small_commonroad(mutation):
     def build(tmp):
@@ -61,7 +61,7 @@ def test_fuzzed_small_commonroad(mutation):
                             lambda r, ref: cases_commonroad.whole_map(r), mutation))
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_fuzzed_small_lanelet2(mutation):
     def build(tmp):
