@@ -141,7 +141,8 @@ def read_table(path: Path | str, columns: Sequence[str], optional: Sequence[str]
     """
     path = Path(path)
     form = f"a CSV with columns {tuple(columns)}"
-    text = read_file_bytes(path, form).removeprefix(b"\xef\xbb\xbf").strip()  # drop a UTF-8 byte-order mark
+    raw = read_file_bytes(path, form)
+    text = raw.removeprefix(b"\xef\xbb\xbf").strip()  # drop a UTF-8 byte-order mark
     if not text:
         raise GroundedFormatError(path, "file is empty", expected=form)
     tokens, rest = _split_first_line(text, path, form)
@@ -157,6 +158,10 @@ def read_table(path: Path | str, columns: Sequence[str], optional: Sequence[str]
             raise GroundedFormatError(path, f"header-less file has {n} columns", line=1,
                                       expected=f"{' or '.join(forms)} columns {tuple(columns) + tuple(optional)}")
     else:
+        if b"\n" not in raw:
+            # a header with no line end is a file cut inside its first line (its last name may be cut short)
+            raise GroundedFormatError(path, f"ends inside its header line {tuple(tokens)} (no line end)", line=1,
+                                      expected=f"a header line ending in a newline, then rows; {form}")
         body, line0 = rest.strip(b"\r\n"), 2
         missing = [c for c in columns if c not in tokens]
         if missing:
