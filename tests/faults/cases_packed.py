@@ -170,7 +170,11 @@ def _pack_copy(tmp: Path) -> Path:
     import tempfile
 
     if "pack" not in _PRISTINE or not _PRISTINE["pack"].is_dir():
-        _PRISTINE["pack"] = _pack(Path(tempfile.mkdtemp(prefix="fault-pack-")))
+        import atexit
+
+        cache = Path(tempfile.mkdtemp(prefix="fault-pack-"))   # one pristine pack per process, removed at exit
+        atexit.register(shutil.rmtree, cache, True)
+        _PRISTINE["pack"] = _pack(cache)
     shutil.copytree(_PRISTINE["pack"], tmp / "pack")
     return tmp / "pack"
 
