@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tests.faults.harness import Case
+from tests.faults.harness import Case, classify
 
 # The hypothesis tests draw the same examples on every run of the test command, so that a failure
 # there is reproducible and never a flake; ``MAPLITE_FUZZ=explore`` draws new random ones.
@@ -84,6 +84,12 @@ def fuzz_cases(component: str, name: str, build, read, check, seed: int = 0, **k
     """``seeded_mutations(seed)`` as cases (see ``mutated_case``)."""
     n = {k: kw.pop(k) for k in ("n_flips", "n_truncations", "max_flips") if k in kw}
     return [mutated_case(component, name, build, read, check, m, **kw) for m in seeded_mutations(seed, **n)]
+
+
+def assert_survives(case: Case) -> None:
+    """The hypothesis tests' one assertion: a fuzzed case ends in a clear error or a checked safe result."""
+    outcome = classify(case)
+    assert outcome.kind in ("clear_error", "safe"), f"{case.id}: {outcome.kind}: {outcome.detail}"
 
 
 def mutations():

@@ -10,8 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from tests.faults import cases_packed, cases_pcd
-from tests.faults.fuzz import FIXED_EXAMPLES, mutated_case, mutations
-from tests.faults.harness import classify
+from tests.faults.fuzz import FIXED_EXAMPLES, assert_survives, mutated_case, mutations
 
 TARGETS = {**cases_pcd.FUZZ_TARGETS, **cases_packed.FUZZ_TARGETS}
 
@@ -21,5 +20,4 @@ TARGETS = {**cases_pcd.FUZZ_TARGETS, **cases_packed.FUZZ_TARGETS}
 @given(mutation=mutations())
 def test_binary_reader_survives_fuzzing(name, mutation):
     component, build, read, check = TARGETS[name]
-    outcome = classify(mutated_case(component, f"hyp_{name}", build, read, check, mutation))
-    assert outcome.kind in ("clear_error", "safe"), f"{name} {mutation.describe()}: {outcome.kind}: {outcome.detail}"
+    assert_survives(mutated_case(component, f"hyp_{name}", build, read, check, mutation))

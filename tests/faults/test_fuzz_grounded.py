@@ -10,8 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from tests.faults import cases_calibration, cases_dzt, cases_grounded_runs, cases_grounded_sensors
-from tests.faults.fuzz import FIXED_EXAMPLES, mutated_case, mutations
-from tests.faults.harness import classify
+from tests.faults.fuzz import FIXED_EXAMPLES, assert_survives, mutated_case, mutations
 
 TARGETS = {
     "runs_csv": (cases_grounded_runs.COMPONENT, cases_grounded_runs.fuzz_build, cases_grounded_runs.fuzz_read,
@@ -26,13 +25,11 @@ TARGETS = {
 @given(mutation=mutations())
 def test_grounded_reader_survives_fuzzing(name, mutation):
     component, build, read, check = TARGETS[name]
-    outcome = classify(mutated_case(component, f"hyp_{name}", build, read, check, mutation))
-    assert outcome.kind in ("clear_error", "safe"), f"{name} {mutation.describe()}: {outcome.kind}: {outcome.detail}"
+    assert_survives(mutated_case(component, f"hyp_{name}", build, read, check, mutation))
 
 
 @pytest.mark.skipif(not cases_dzt.DZT.exists(), reason=f"real GPR fixture not found at {cases_dzt.DZT}")
 @settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_dzt_reader_survives_fuzzing(mutation):
-    outcome = classify(mutated_case("dzt", "hyp_real_line", cases_dzt.build, cases_dzt.read, cases_dzt.check, mutation))
-    assert outcome.kind in ("clear_error", "safe"), f"{mutation.describe()}: {outcome.kind}: {outcome.detail}"
+    assert_survives(mutated_case("dzt", "hyp_real_line", cases_dzt.build, cases_dzt.read, cases_dzt.check, mutation))

@@ -9,10 +9,8 @@ import pytest
 from hypothesis import given, settings
 
 from tests.faults import cases_commonroad, cases_lanelet2, cases_osm, cases_semantickitti
-from tests.faults.fuzz import FIXED_EXAMPLES, mutated_case, mutations
-from tests.faults.harness import classify
+from tests.faults.fuzz import FIXED_EXAMPLES, assert_survives, mutated_case, mutations
 
-OK = ("clear_error", "safe")
 
 
 def _need(*paths):
@@ -21,16 +19,13 @@ def _need(*paths):
         pytest.skip(f"real fixture missing: {missing[0]}")
 
 
-def _assert_ok(case):
-    outcome = classify(case)
-    assert outcome.kind in OK, f"{case.id}: {outcome.kind}: {outcome.detail}"
 
 
 @settings(max_examples=25, deadline=None, derandomize=FIXED_EXAMPLES)
 @given(mutation=mutations())
 def test_fuzzed_real_scan(mutation):
     _need(cases_semantickitti.REAL_BIN, cases_semantickitti.REAL_LABEL)
-    _assert_ok(mutated_case("semantickitti", "hyp_bin", cases_semantickitti._copy(cases_semantickitti.REAL_BIN, "000000.bin"),
+    assert_survives(mutated_case("semantickitti", "hyp_bin", cases_semantickitti._copy(cases_semantickitti.REAL_BIN, "000000.bin"),
                             cases_semantickitti.read_real_pair, cases_semantickitti.whole_scan, mutation))
 
 
@@ -40,7 +35,7 @@ def test_fuzzed_small_osm(mutation):
     def build(tmp):
         text = cases_osm.osm_text({"highway": "residential", "lanes": "2", "maxspeed": "30 mph", "name": "Elm"})
         return cases_osm._write(tmp, text)
-    _assert_ok(mutated_case("osm_reader", "hyp_small", build, cases_osm._read, lambda r, ref: cases_osm.whole(r),
+    assert_survives(mutated_case("osm_reader", "hyp_small", build, cases_osm._read, lambda r, ref: cases_osm.whole(r),
                             mutation))
 
 
@@ -48,7 +43,7 @@ def test_fuzzed_small_osm(mutation):
 @given(mutation=mutations())
 def test_fuzzed_real_osm(mutation):
     _need(cases_osm.RURAL)
-    _assert_ok(mutated_case("osm_reader", "hyp_rural", cases_osm._fuzz_build(cases_osm.RURAL, "rural.osm"),
+    assert_survives(mutated_case("osm_reader", "hyp_rural", cases_osm._fuzz_build(cases_osm.RURAL, "rural.osm"),
                             cases_osm._read, lambda r, ref: cases_osm.whole(r), mutation))
 
 
@@ -57,7 +52,7 @@ def test_fuzzed_real_osm(mutation):
 def test_fuzzed_small_commonroad(mutation):
     def build(tmp):
         return cases_commonroad._write(tmp, cases_commonroad.scenario())
-    _assert_ok(mutated_case("commonroad_reader", "hyp_small", build, cases_commonroad._read,
+    assert_survives(mutated_case("commonroad_reader", "hyp_small", build, cases_commonroad._read,
                             lambda r, ref: cases_commonroad.whole_map(r), mutation))
 
 
@@ -66,5 +61,5 @@ def test_fuzzed_small_commonroad(mutation):
 def test_fuzzed_small_lanelet2(mutation):
     def build(tmp):
         return cases_lanelet2._write(tmp, cases_lanelet2.ll2_text(one_way="no"))
-    _assert_ok(mutated_case("lanelet2_reader", "hyp_small", build, cases_lanelet2._read,
+    assert_survives(mutated_case("lanelet2_reader", "hyp_small", build, cases_lanelet2._read,
                             lambda r, ref: cases_commonroad.whole_map(r), mutation))
